@@ -1,0 +1,1 @@
+"""Case specs, units, EOS, initial conditions and the run-folder contract."""

@@ -1,0 +1,322 @@
+"""The run folder: its schema, writer, reader and validator (used by both solvers).
+
+A run folder holds
+
+- ``run.toml``: ``[run]`` (solver, case, resolution, provenance: package
+  versions, git commit, command line, threads, start time) and ``[spec]`` (the
+  resolved case, every key);
+- ``series.nc``: an xarray Dataset with dimension ``time`` and the variables of
+  :data:`SERIES_VARIABLES` (cgs), attributes ``case``, ``solver``,
+  ``resolution`` (and ``rho_crit`` for SPH), written as netCDF via h5netcdf;
+- ``snapshots/``: HDF5 snapshots ``snapshot_NNNN.hdf5``;
+- ``run.log``: the log; ``status.json``: state (running | complete | failed |
+  interrupted), the time reached and the last message.
+
+Files are written to a temporary name and renamed, so a reader never sees a
+half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import CaseSpec, SpecError, spec_from_dict
+
+#: Required series variables and their units.
+SERIES_VARIABLES: dict[str, str] = {
+    "t": "s",
+    "t_tff": "1",
+    "rho_max": "g/cm^3",
+    "rho_cen": "g/cm^3",
+    "mass": "g",
+    "e_kin": "erg",
+    "e_grav": "erg",
+    "e_therm": "erg",
+    "l_z": "g cm^2/s",
+    "wall_s": "s",
+}
+REQUIRED_ATTRS = ("case", "solver", "resolution")
+SOLVERS = ("sph", "grid")
+STATES = ("running", "complete", "failed", "interrupted")
+
+
+class RunFolderError(RuntimeError):
+    """A run folder that is missing, malformed or inconsistent; one-line message."""
+
+
+def toml_dumps(data: dict[str, Any]) -> str:
+    """A minimal TOML writer for nested tables of scalars and lists of scalars."""
+
+    def scalar(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        if isinstance(v, (float, np.floating)):
+            v = float(v)
+            if v != v or v in (float("inf"), float("-inf")):
+                return {True: "nan"}.get(v != v, "inf" if v > 0 else "-inf")
+            return repr(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(scalar(x) for x in v) + "]"
+        if v is None:
+            return '""'
+        return json.dumps(str(v))
+
+    lines: list[str] = []
+
+    def table(prefix: str, d: dict[str, Any]) -> None:
+        subs = {k: v for k, v in d.items() if isinstance(v, dict)}
+        plain = {k: v for k, v in d.items() if not isinstance(v, dict)}
+        if prefix and (plain or not subs):
+            lines.append(f"\n[{prefix}]")
+        for k, v in plain.items():
+            lines.append(f"{_key(k)} = {scalar(v)}")
+        for k, v in subs.items():
+            table(f"{prefix}.{_key(k)}" if prefix else _key(k), v)
+
+    table("", data)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file, fsync and rename."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def provenance(command: list[str] | None = None) -> dict[str, Any]:
+    """Package versions, git commit, command line, threads, host and time."""
+    versions = {"python": platform.python_version()}
+    for mod in ("numpy", "numba", "scipy", "h5py", "xarray", "petsc4py"):
+        m = sys.modules.get(mod)
+        if m is None:
+            try:
+                m = __import__(mod)
+            except ImportError:
+                continue
+        versions[mod] = getattr(m, "__version__", "?")
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+            text=True, timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    threads = os.environ.get("NUMBA_NUM_THREADS") or str(os.cpu_count())
+    return {
+        "command": " ".join(command if command is not None else sys.argv),
+        "git_commit": commit,
+        "threads": int(threads) if threads.isdigit() else threads,
+        "host": platform.node(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "versions": versions,
+    }
+
+
+def folder_holds_run(path: Path) -> bool:
+    """True when ``path`` already holds a run (a run.toml or a series)."""
+    return (path / "run.toml").exists() or (path / "series.nc").exists()
+
+
+class RunWriter:
+    """Writes one run folder: run.toml at creation, series rows, snapshots, log, status."""
+
+    def __init__(self, path: str | Path, spec: CaseSpec, solver: str, resolution: str,
+                 attrs: dict[str, Any] | None = None, command: list[str] | None = None,
+                 force: bool = False):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}")
+        self.path = Path(path)
+        if folder_holds_run(self.path) and not force:
+            raise RunFolderError(
+                f"{self.path} already holds a run; use --force to overwrite it or --resume "
+                "to continue it")
+        self.path.mkdir(parents=True, exist_ok=True)
+        (self.path / "snapshots").mkdir(exist_ok=True)
+        if force:
+            for stale in ("series.nc", "status.json"):
+                (self.path / stale).unlink(missing_ok=True)
+            for snap in (self.path / "snapshots").glob("*.hdf5"):
+                snap.unlink()
+        self.spec = spec
+        self.solver = solver
+        self.resolution = resolution
+        self.attrs = dict(attrs or {})
+        self.rows: list[dict[str, float]] = []
+        self.provenance = provenance(command)
+        meta = {"run": {"solver": solver, "case": spec.name, "resolution": resolution,
+                        **self.provenance}, "spec": spec.to_dict()}
+        atomic_write_bytes(self.path / "run.toml", toml_dumps(meta).encode())
+        self._log = open(self.path / "run.log", "a", buffering=1)
+        self.set_status("running", t=0.0)
+
+    @property
+    def snapshot_dir(self) -> Path:
+        """The snapshots folder."""
+        return self.path / "snapshots"
+
+    def snapshot_path(self, index: int) -> Path:
+        """Path of snapshot number ``index``."""
+        return self.snapshot_dir / f"snapshot_{index:04d}.hdf5"
+
+    def log(self, message: str) -> None:
+        """Append a time-stamped line to run.log."""
+        self._log.write(f"{time.strftime('%H:%M:%S')} {message}\n")
+
+    def set_status(self, state: str, t: float, message: str = "") -> None:
+        """Write status.json (state, t [s], message)."""
+        assert state in STATES
+        data = {"state": state, "t": t, "t_tff": t / self.spec.time.t_ff_quoted,
+                "message": message, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        atomic_write_bytes(self.path / "status.json", json.dumps(data, indent=1).encode())
+
+    def append(self, row: dict[str, float]) -> None:
+        """Add one series row (every required variable, cgs) and rewrite series.nc."""
+        missing = [k for k in SERIES_VARIABLES if k not in row]
+        if missing:
+            raise ValueError(f"series row lacks {missing}")
+        if self.rows and row["t"] <= self.rows[-1]["t"]:
+            raise ValueError("series times must increase")
+        self.rows.append({k: float(v) for k, v in row.items()})
+        self.flush()
+
+    def dataset(self):
+        """The series so far as an xarray Dataset."""
+        import xarray as xr
+
+        keys = list(self.rows[0]) if self.rows else list(SERIES_VARIABLES)
+        data = {k: ("time", np.array([r.get(k, np.nan) for r in self.rows])) for k in keys}
+        ds = xr.Dataset(data)
+        for k in keys:
+            ds[k].attrs["units"] = SERIES_VARIABLES.get(k, self.attrs.get(f"units_{k}", ""))
+        ds.attrs.update({"case": self.spec.name, "solver": self.solver,
+                         "resolution": self.resolution, "t_ff_quoted": self.spec.time.t_ff_quoted})
+        for k, v in self.attrs.items():
+            if not k.startswith("units_"):
+                ds.attrs[k] = v
+        return ds
+
+    def flush(self) -> None:
+        """Write series.nc atomically."""
+        ds = self.dataset()
+        tmp = self.path / ".series.nc.tmp"
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, self.path / "series.nc")
+
+    def close(self, state: str = "complete", message: str = "") -> None:
+        """Final status and close the log."""
+        t = self.rows[-1]["t"] if self.rows else 0.0
+        self.set_status(state, t, message)
+        self.log(f"run {state}{': ' + message if message else ''}")
+        self._log.close()
+
+
+@dataclass
+class Run:
+    """A run folder as read back: spec, metadata, series, status, snapshot paths."""
+
+    path: Path
+    spec: CaseSpec
+    meta: dict[str, Any]
+    series: Any  # xarray.Dataset
+    status: dict[str, Any]
+    snapshots: list[Path]
+
+    @property
+    def solver(self) -> str:
+        """'sph' or 'grid'."""
+        return self.meta["solver"]
+
+    @property
+    def complete(self) -> bool:
+        """True when the run reached its end."""
+        return self.status.get("state") == "complete"
+
+
+def read_run(path: str | Path) -> Run:
+    """Read and validate a run folder; raises :class:`RunFolderError`."""
+    import xarray as xr
+
+    path = Path(path)
+    problems = validate_run(path)
+    if problems:
+        raise RunFolderError(f"{path}: " + "; ".join(problems))
+    meta = tomllib.loads((path / "run.toml").read_text())
+    spec = spec_from_dict(meta["spec"], source=str(path / "run.toml"))
+    with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
+        series = ds.load()
+    status = json.loads((path / "status.json").read_text()) if (
+        path / "status.json").exists() else {}
+    snaps = sorted((path / "snapshots").glob("snapshot_*.hdf5"))
+    return Run(path, spec, meta["run"], series, status, snaps)
+
+
+def validate_run(path: str | Path) -> list[str]:
+    """Every way ``path`` fails the run-folder schema (an empty list when valid)."""
+    import xarray as xr
+
+    path = Path(path)
+    if not path.is_dir():
+        return ["not a folder"]
+    problems = []
+    meta: dict[str, Any] = {}
+    try:
+        meta = tomllib.loads((path / "run.toml").read_text())
+    except FileNotFoundError:
+        problems.append("run.toml is missing")
+    except tomllib.TOMLDecodeError as exc:
+        problems.append(f"run.toml is not valid TOML ({exc})")
+    if meta:
+        run = meta.get("run", {})
+        for k in ("solver", "case", "resolution", "command", "git_commit", "threads",
+                  "versions"):
+            if k not in run:
+                problems.append(f"run.toml [run] lacks '{k}'")
+        if run.get("solver") not in SOLVERS:
+            problems.append(f"run.toml solver {run.get('solver')!r} is not one of {SOLVERS}")
+        try:
+            spec_from_dict(meta.get("spec", {}), source="run.toml [spec]")
+        except SpecError as exc:
+            problems.append(f"run.toml [spec] is invalid: {exc}")
+    if not (path / "series.nc").exists():
+        problems.append("series.nc is missing")
+    else:
+        try:
+            with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
+                for v in SERIES_VARIABLES:
+                    if v not in ds:
+                        problems.append(f"series.nc lacks variable '{v}'")
+                    elif ds[v].dims != ("time",):
+                        problems.append(f"series.nc '{v}' has dims {ds[v].dims}, not ('time',)")
+                for a in REQUIRED_ATTRS:
+                    if a not in ds.attrs:
+                        problems.append(f"series.nc lacks attribute '{a}'")
+                if ds.attrs.get("solver") == "sph" and "rho_crit" not in ds.attrs:
+                    problems.append("series.nc of an SPH run lacks attribute 'rho_crit'")
+                t = ds["t"].values if "t" in ds else np.array([])
+                if t.size > 1 and np.any(np.diff(t) <= 0):
+                    problems.append("series.nc times do not increase")
+        except (OSError, ValueError) as exc:
+            problems.append(f"series.nc cannot be read ({exc})")
+    if not (path / "snapshots").is_dir():
+        problems.append("snapshots/ is missing")
+    return problems

@@ -1,0 +1,1 @@
+"""Comparison layer, diagnostics, plots and the sphgrid command line."""

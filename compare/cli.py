@@ -1,0 +1,272 @@
+"""The ``sphgrid`` command line.
+
+Every command takes CASE as a built-in case name or the path of a TOML case
+file, and ``--set section.key=value`` overrides.  Exit status: 0 on success,
+2 for a user error (one line on stderr), 1 for a failed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from cases.derived import derive, plan
+from cases.runfolder import RunFolderError
+from cases.spec import SpecError, all_keys, builtin_cases, key_doc, load_case
+
+EXIT_USER = 2
+
+
+class UserError(Exception):
+    """A mistake on the command line; printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        raise UserError(f"{self.prog}: {message}")
+
+
+def _add_case(p: argparse.ArgumentParser) -> None:
+    p.add_argument("case", metavar="CASE", help="built-in case name or path of a TOML case file")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a case key, e.g. sph.n_particles=10000")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v) or v < 1 or not float(v).is_integer():
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive integer")
+    return int(v)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sphgrid command."""
+    p = _Parser(prog="sphgrid", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("cases", help="list the built-in cases")
+    sub.add_parser("keys", help="list every case key with its unit and meaning")
+
+    s = sub.add_parser("show", help="the resolved spec and its derived quantities")
+    _add_case(s)
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+
+    s = sub.add_parser("plan", help="the resolution a target density needs")
+    _add_case(s)
+    s.add_argument("--rho", type=_positive_float, required=True, metavar="RHO",
+                   help="target density [g/cm^3]")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+
+    s = sub.add_parser("run", help="run a case with one or both solvers")
+    _add_case(s)
+    s.add_argument("--solver", choices=("sph", "grid", "both"), required=True)
+    s.add_argument("--out", type=Path, default=None,
+                   help="run folder (default runs/CASE-SOLVER); with --solver both, "
+                        "the runs go to OUT/sph and OUT/grid")
+    s.add_argument("--until", type=_positive_float, default=None, metavar="T",
+                   help="end time in t_ff (default: the case's time.t_end)")
+    s.add_argument("--force", action="store_true", help="overwrite a folder that holds a run")
+    s.add_argument("--petsc-options", default=None, metavar="OPTS",
+                   help='PETSc options for the grid Poisson solver, e.g. "-grav_ksp_monitor"')
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    s = sub.add_parser("bench", help="benchmarks (numbers, JSON with --json)")
+    s.add_argument("what", choices=("gravity", "sph", "grid", "poisson"))
+    s.add_argument("--n", type=_positive_int, default=None, help="particles (gravity, sph)")
+    s.add_argument("--cells", type=_positive_int, default=None,
+                   help="cells per side (grid, poisson)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+
+    s = sub.add_parser("scene", help="scenes that need no simulation")
+    s.add_argument("what", choices=("fig1",))
+    s.add_argument("--out", type=Path, default=Path("results/fig1"))
+    return p
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def cmd_cases(args) -> int:
+    for name in builtin_cases():
+        spec = load_case(name)
+        print(f"{name:18s} {spec.description}")
+    return 0
+
+
+def cmd_keys(args) -> int:
+    for key in all_keys():
+        m = key_doc(key)
+        unit = f"[{m['unit']}]" if m["unit"] else ""
+        print(f"{key:24s} {unit:10s} default {m['default']!r:12s} {m['doc']}")
+    return 0
+
+
+def show_dict(spec) -> dict:
+    """The JSON object of ``sphgrid show``: key derived numbers, the spec, cgs."""
+    d = derive(spec)
+    out = {
+        "name": spec.name,
+        "t_ff": d.t_ff,
+        "t_ff_quoted": d.t_ff_quoted,
+        "alpha": d.alpha,
+        "beta": d.beta,
+        "rho0": d.rho0,
+        "n_particles": spec.sph.n_particles,
+        "n_neigh": spec.sph.n_neigh,
+        "rho_crit": d.rho_crit,
+        "jeans_mass_initial": d.jeans_mass_initial,
+        "m_res": d.m_res,
+    }
+    out["derived"] = d.as_dict()
+    out["spec"] = spec.to_dict()
+    return out
+
+
+def cmd_show(args) -> int:
+    spec = load_case(args.case, args.overrides)
+    data = show_dict(spec)
+    if args.json:
+        print(json.dumps(data, indent=1))
+        return 0
+    print(f"case {spec.name}: {spec.description}")
+    for k, v in spec.flat().items():
+        m = key_doc(k)
+        print(f"  {k:24s} = {_fmt(v):14s} {m['unit']}")
+    d = derive(spec)
+    print("derived (cgs):")
+    rows = [
+        ("rho0 [g/cm^3]", d.rho0), ("t_ff computed [s]", d.t_ff),
+        ("t_ff quoted [s]", d.t_ff_quoted), ("alpha", d.alpha), ("beta", d.beta),
+        ("M_J(rho0) [g]", d.jeans_mass_initial), ("M_J(rho0) [M_sun]", d.jeans_mass_initial_msun),
+        ("M_res [g]", d.m_res), ("M_res / M_J(rho0)", d.m_res_over_jeans),
+        ("rho_crit [g/cm^3]", d.rho_crit), ("rho_crit / N^2", d.rho_crit_over_n2),
+        ("grid cells", d.grid_cells),
+    ]
+    for label, v in rows:
+        print(f"  {label:24s} {_fmt(v)}")
+    print("  grid levels: dx [cm], J(rho0), rho at J = heating_eta [g/cm^3]")
+    for k, (dx, j, r) in enumerate(zip(d.level_dx, d.jeans_number_initial, d.level_rho_at_eta)):
+        print(f"    level {k}: dx = {dx:.4g}  J = {j:.4g}  rho(J=eta) = {r:.4g}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    spec = load_case(args.case, args.overrides)
+    p = plan(spec, args.rho)
+    if args.json:
+        print(json.dumps(p.as_dict(), indent=1))
+        return 0
+    print(f"to resolve rho = {p.rho_target:.4g} g/cm^3 in case {spec.name}:")
+    print(f"  SPH : N >= {p.n_particles} particles (rho_crit = {p.rho_crit_at_n:.4g}), "
+          f"memory ~ {p.sph_memory_bytes / 2**20:.0f} MiB")
+    print(f"  grid: {p.grid_levels} nested levels (finest dx = {p.grid_finest_dx:.4g} cm keeps "
+          f"J <= {spec.grid.heating_eta} up to {p.grid_rho_at_eta:.4g} without heating), "
+          f"{p.grid_cells} cells, memory ~ {p.grid_memory_bytes / 2**20:.0f} MiB")
+    return 0
+
+
+def _solver_module(name: str):
+    try:
+        if name == "sph":
+            import sph as mod
+        else:
+            import grid as mod
+    except ImportError as exc:
+        raise UserError(
+            f"the {name} solver is not available in this installation ({exc})") from None
+    if not hasattr(mod, "build_solver"):
+        raise UserError(f"the {name} solver is not available in this installation")
+    return mod
+
+
+def cmd_run(args) -> int:
+    from .runner import check_fits, run_case
+
+    spec = load_case(args.case, args.overrides)
+    solvers = ("sph", "grid") if args.solver == "both" else (args.solver,)
+    for s in solvers:
+        check_fits(spec, s)
+    mods = {s: _solver_module(s) for s in solvers}
+    base = args.out if args.out is not None else Path("runs") / f"{spec.name}-{args.solver}"
+    status = 0
+    for s in solvers:
+        out = base / s if args.solver == "both" else base
+        status = max(status, run_case(mods[s], spec, s, out, until=args.until,
+                                      force=args.force, quiet=args.quiet,
+                                      petsc_options=args.petsc_options))
+    return status
+
+
+def cmd_bench(args) -> int:
+    if args.what == "gravity":
+        from sph.bench_gravity import bench_gravity
+        result = bench_gravity(args.n)
+    elif args.what == "sph":
+        from sph.bench_step import bench_step
+        result = bench_step(args.n)
+    elif args.what == "grid":
+        from grid.bench_hydro import bench_grid
+        result = bench_grid(args.cells)
+    else:
+        from grid.bench_poisson import bench_poisson
+        result = bench_poisson(args.cells)
+    if args.json:
+        print(json.dumps(result, indent=1, default=float))
+    else:
+        for k, v in result.items():
+            print(f"{k:28s} {_fmt(v)}")
+    return 0
+
+
+def cmd_scene(args) -> int:
+    from sph.scene_fig1 import fig1
+
+    result = fig1(args.out)
+    for k, v in result.items():
+        print(f"{k:28s} {_fmt(v)}")
+    return 0
+
+
+COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,
+            "run": cmd_run, "bench": cmd_bench, "scene": cmd_scene}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``sphgrid`` console script."""
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UserError, SpecError, RunFolderError) as exc:
+        print(f"sphgrid: error: {exc}", file=sys.stderr)
+        return EXIT_USER
+    except KeyboardInterrupt:
+        print("sphgrid: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into head and closed early
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

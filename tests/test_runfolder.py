@@ -1,0 +1,148 @@
+"""The run-folder contract: writer, reader, validator and the driver loop."""
+
+import json
+import tomllib
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+
+from cases.driver import output_times, run_simulation
+from cases.runfolder import (
+    SERIES_VARIABLES,
+    RunFolderError,
+    RunWriter,
+    read_run,
+    toml_dumps,
+    validate_run,
+)
+from cases.spec import load_case
+
+
+class ToySolver:
+    """A protocol-complete solver with a closed-form state: rho_max = rho0 exp(t/tau)."""
+
+    name = "sph"
+    unit = "particles"
+
+    def __init__(self, spec, dt):
+        self.spec = spec
+        self.t = 0.0
+        self.steps = 0
+        self.dt = dt
+        self.tau = spec.time.t_ff_quoted
+
+    @property
+    def rho_max(self):
+        return 1e-18 * np.exp(self.t / self.tau)
+
+    def resolution(self):
+        return "N=100"
+
+    def series_attrs(self):
+        return {"rho_crit": 1e-15}
+
+    def step(self, t_stop):
+        self.t = min(self.t + self.dt, t_stop)
+        self.steps += 1
+        return 100
+
+    def diagnostics(self):
+        return {"rho_max": self.rho_max, "rho_cen": 0.5 * self.rho_max, "mass": 2e33,
+                "e_kin": 1.0, "e_grav": -2.0, "e_therm": 0.5, "l_z": 3.0, "n_bins": 1.0}
+
+    def write_snapshot(self, path, attrs):
+        with h5py.File(path, "w") as f:
+            f.attrs.update(attrs)
+
+    def progress(self):
+        return {}
+
+
+@pytest.fixture
+def spec():
+    return load_case("bb93", ["output.every=0.1", "output.snapshot_every=0.2"])
+
+
+def test_driver_writes_a_valid_run(tmp_path, spec):
+    w = RunWriter(tmp_path / "run", spec, "sph", "N=100", attrs={"rho_crit": 1e-15})
+    sim = ToySolver(spec, dt=0.03 * spec.time.t_ff_quoted)
+    summary = run_simulation(sim, w, spec, until_tff=0.5, stream=None)
+    w.close()
+    assert validate_run(tmp_path / "run") == []
+    run = read_run(tmp_path / "run")
+    assert run.complete and run.solver == "sph"
+    ds = run.series
+    assert np.allclose(ds.t_tff.values, [0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    assert np.allclose(ds.rho_max.values, 1e-18 * np.exp(ds.t.values / spec.time.t_ff_quoted))
+    assert ds.attrs["case"] == "bb93" and ds.attrs["rho_crit"] == 1e-15
+    assert ds.rho_max.attrs["units"] == "g/cm^3"
+    assert "n_bins" in ds
+    assert len(run.snapshots) == 4  # 0, 0.2, 0.4 and the final 0.5
+    assert summary["t_tff"] == pytest.approx(0.5)
+    assert run.spec == spec
+    meta = tomllib.loads((tmp_path / "run" / "run.toml").read_text())["run"]
+    assert {"command", "git_commit", "threads", "versions"} <= set(meta)
+
+
+def test_final_snapshot_always_written(tmp_path, spec):
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=100", attrs={"rho_crit": 1.0})
+    run_simulation(ToySolver(spec, 0.05 * spec.time.t_ff_quoted), w, spec, 0.3, stream=None)
+    snaps = sorted((tmp_path / "r" / "snapshots").glob("*.hdf5"))
+    with h5py.File(snaps[-1]) as f:
+        assert f.attrs["t_tff"] == pytest.approx(0.3)
+
+
+def test_output_times():
+    spec = load_case("bb93")
+    assert output_times(spec, 0.25, 0.1) == pytest.approx([0, 0.1, 0.2, 0.25])
+    assert output_times(spec, 0.3, 0.1) == pytest.approx([0, 0.1, 0.2, 0.3])
+
+
+def test_writer_refuses_existing_run_without_force(tmp_path, spec):
+    RunWriter(tmp_path / "r", spec, "grid", "levels=0").close()
+    with pytest.raises(RunFolderError, match="--force"):
+        RunWriter(tmp_path / "r", spec, "grid", "levels=0")
+    RunWriter(tmp_path / "r", spec, "grid", "levels=0", force=True).close()
+
+
+def test_rows_must_be_complete_and_increasing(tmp_path, spec):
+    w = RunWriter(tmp_path / "r", spec, "grid", "levels=0")
+    row = {k: 1.0 for k in SERIES_VARIABLES}
+    w.append(row)
+    with pytest.raises(ValueError, match="increase"):
+        w.append(row)
+    with pytest.raises(ValueError, match="lacks"):
+        w.append({"t": 2.0})
+
+
+def test_validator_reports_each_problem(tmp_path, spec):
+    assert validate_run(tmp_path / "nothing") == ["not a folder"]
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=1")
+    w.append({k: 1.0 for k in SERIES_VARIABLES})
+    w.close()
+    problems = validate_run(tmp_path / "r")
+    assert any("rho_crit" in p for p in problems)  # an SPH run must carry rho_crit
+    with xr.open_dataset(tmp_path / "r" / "series.nc", engine="h5netcdf") as f:
+        ds = f.load()
+    ds.drop_vars("l_z").to_netcdf(tmp_path / "r" / "series.nc", engine="h5netcdf")
+    assert any("'l_z'" in p for p in validate_run(tmp_path / "r"))
+    (tmp_path / "r" / "run.toml").write_text("[run\n")
+    assert any("run.toml" in p for p in validate_run(tmp_path / "r"))
+    with pytest.raises(RunFolderError):
+        read_run(tmp_path / "r")
+
+
+def test_status_file(tmp_path, spec):
+    w = RunWriter(tmp_path / "r", spec, "grid", "levels=0")
+    assert json.loads((tmp_path / "r" / "status.json").read_text())["state"] == "running"
+    w.close("failed", "boom")
+    st = json.loads((tmp_path / "r" / "status.json").read_text())
+    assert st["state"] == "failed" and st["message"] == "boom"
+
+
+def test_toml_dumps_roundtrip():
+    data = {"a": 1, "b": {"c": 2.5, "d": "x y", "e": [1.0, 2.0], "f": True,
+                          "g": {"h": 1e-300}}}
+    assert tomllib.loads(toml_dumps(data)) == data

@@ -1,0 +1,117 @@
+"""Case specs: loading, validation, overrides and error messages."""
+
+import dataclasses
+
+import pytest
+
+from cases.spec import SpecError, all_keys, builtin_cases, load_case, parse_override
+
+CONTRACT_KEYS = [
+    "cloud.radius", "cloud.mass", "cloud.omega", "cloud.amplitude", "eos.kind", "eos.cs",
+    "eos.tau", "time.t_end", "time.t_ff_quoted", "sph.n_particles", "sph.n_neigh",
+    "sph.softening", "sph.epsilon", "sph.h_min", "grid.base_cells", "grid.levels", "grid.box",
+    "grid.heating", "grid.heating_eta", "grid.viscosity", "grid.ambient_density", "output.every",
+]
+
+
+def test_contract_keys_exist():
+    keys = set(all_keys())
+    assert [k for k in CONTRACT_KEYS if k not in keys] == []
+
+
+@pytest.mark.parametrize("name", sorted(builtin_cases()))
+def test_builtin_cases_load(name):
+    spec = load_case(name)
+    assert spec.name == name
+    assert spec.cloud.radius > 0
+
+
+def test_bb93_values_match_physics_brief():
+    s = load_case("bb93")
+    assert (s.cloud.radius, s.cloud.mass, s.cloud.omega, s.cloud.amplitude) == (
+        5e16, 1.0, 7.2e-13, 0.10)
+    assert s.eos.cs == 1.66e4 and s.time.t_ff_quoted == 1.0774e12
+    assert (s.grid.base_cells, s.grid.levels, s.grid.sub_nx, s.grid.sub_nz) == (64, 4, 128, 64)
+    assert s.sph.n_neigh == 50 and s.sph.h_min == 1e14 and s.epsilon_is_h
+
+
+def test_spec_is_frozen():
+    s = load_case("bb93")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.cloud.radius = 1.0
+
+
+def test_overrides_apply_and_coerce():
+    s = load_case("bb93", ["sph.n_particles=1e4", "eos.kind=barotropic", "sph.epsilon=2e14",
+                           "grid.heating=false"])
+    assert s.sph.n_particles == 10000 and isinstance(s.sph.n_particles, int)
+    assert s.eos.kind == "barotropic"
+    assert s.sph.epsilon == 2e14 and not s.epsilon_is_h
+    assert s.grid.heating is False
+
+
+def test_replace_revalidates():
+    s = load_case("bb93")
+    assert s.replace(**{"sph.n_particles": 1000}).sph.n_particles == 1000
+    with pytest.raises(SpecError, match="cloud.amplitude"):
+        s.replace(**{"cloud.amplitude": 1.5})
+
+
+@pytest.mark.parametrize("override, words", [
+    ("sph.n_partcles=3", ["sph.n_partcles", "did you mean 'sph.n_particles'"]),
+    ("clod.mass=1", ["clod", "did you mean 'cloud'"]),
+    ("eos.kind=barotropc", ["eos.kind", "barotropc", "isothermal | barotropic"]),
+    ("cloud.mass=-1", ["cloud.mass", "-1", "> 0"]),
+    ("cloud.amplitude=1.0", ["cloud.amplitude", "<="]),
+    ("sph.epsilon=hh", ["sph.epsilon", "hh", '"h"']),
+    ("sph.epsilon=-3", ["sph.epsilon", "> 0"]),
+    ("grid.box=1.5", ["grid.box", "1.5", "diameter"]),
+    ("sph.n_particles=60", ["sph.n_particles", "60", "2 * sph.n_neigh"]),
+    ("sph.n_particles=1.5", ["sph.n_particles", "integer"]),
+    ("grid.heating=yes", ["grid.heating", "true or false"]),
+    ("grid.levels=-1", ["grid.levels", ">= 0"]),
+    ("time.t_end=inf", ["time.t_end", "finite"]),
+    ("nodot=1", ["section.key"]),
+    ("sph.n_particles", ["section.key=value"]),
+])
+def test_bad_values_name_key_value_and_rule(override, words):
+    with pytest.raises(SpecError) as exc:
+        load_case("bb93", [override])
+    msg = str(exc.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_unknown_case_suggests_nearest():
+    with pytest.raises(SpecError, match="did you mean 'bb93'"):
+        load_case("bb39")
+
+
+def test_case_file_errors(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[cloud]\nradus = 3\n')
+    with pytest.raises(SpecError, match="did you mean 'cloud.radius'"):
+        load_case(bad)
+    bad.write_text('name = "x"\n[cloud\n')
+    with pytest.raises(SpecError, match="not valid TOML"):
+        load_case(bad)
+    bad.write_text('name = "x"\nfoo = 1\n')
+    with pytest.raises(SpecError, match="unknown key 'foo'"):
+        load_case(bad)
+    with pytest.raises(SpecError, match="does not exist"):
+        load_case(tmp_path / "missing.toml")
+
+
+def test_user_case_file_roundtrip(tmp_path):
+    from cases.runfolder import toml_dumps
+    s = load_case("bb79", ["sph.h_min=1.6e15"])
+    f = tmp_path / "mine.toml"
+    f.write_text(toml_dumps(s.to_dict()))
+    assert load_case(f) == s
+
+
+def test_parse_override_reads_toml_values():
+    assert parse_override("sph.epsilon=h") == ("sph.epsilon", "h")
+    assert parse_override("sph.epsilon=\"h\"") == ("sph.epsilon", "h")
+    assert parse_override("grid.levels=2") == ("grid.levels", 2)
