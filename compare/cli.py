@@ -55,6 +55,17 @@ def _positive_int(text: str) -> int:
     return int(v)
 
 
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers") \
+            from None
+    if not vals or any(not math.isfinite(v) or v < 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"{text!r} must list non-negative numbers")
+    return vals
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sphgrid command."""
     p = _Parser(prog="sphgrid", description=__doc__.split("\n\n")[0])
@@ -92,6 +103,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cells", type=_positive_int, default=None,
                    help="cells per side (grid, poisson)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+
+    s = sub.add_parser("compare", help="line up any number of run folders")
+    s.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
+    s.add_argument("--reference", type=Path, default=None, metavar="RUN_DIR",
+                   help="the run the others are measured against (default: the first grid "
+                        "run, else the first run)")
+    s.add_argument("--out", type=Path, default=Path("comparison"),
+                   help="folder for comparison.nc and the figures (default ./comparison)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--fragment-times", type=_float_list, default=None, metavar="T,T,...",
+                   help="times [t_ff] at which fragments are counted (default 1.2,1.25,1.3)")
+    s.add_argument("--slice-times", type=_float_list, default=None, metavar="T,T,...",
+                   help="times [t_ff] of the slice panels (default 1.0,1.1,1.2,1.25,1.3)")
+    s.add_argument("--threshold", type=_positive_float, default=None,
+                   help="fragment density threshold [g/cm^3] (default 1e-15)")
+    s.add_argument("--contrast", type=_positive_float, default=None,
+                   help="fragment peak-to-saddle factor (default 3)")
+    s.add_argument("--min-mass", type=_positive_float, default=None,
+                   help="minimum fragment mass [M_sun] (default 0.002)")
 
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
@@ -239,6 +269,42 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from cases.units import M_SUN
+
+    from .plots import plot_fig5, plot_slices
+    from .report import FRAGMENT_TIMES, compare_runs, format_table, run_label, to_dataset
+
+    for p in [*args.runs, *([args.reference] if args.reference else [])]:
+        if not Path(p).is_dir():
+            raise UserError(f"run folder '{p}' does not exist")
+    params = {}
+    if args.threshold is not None:
+        params["threshold"] = args.threshold
+    if args.contrast is not None:
+        params["contrast"] = args.contrast
+    if args.min_mass is not None:
+        params["min_mass"] = args.min_mass * M_SUN
+    ftimes = args.fragment_times if args.fragment_times is not None else FRAGMENT_TIMES
+    runs, ref, summaries = compare_runs(args.runs, args.reference, ftimes, params)
+    ref_label = f"{run_label(ref)} ({ref.path})"
+    args.out.mkdir(parents=True, exist_ok=True)
+    ds = to_dataset(summaries, ref_label)
+    ds.to_netcdf(args.out / "comparison.nc", engine="h5netcdf")
+    figs = [plot_fig5(runs, args.out / "fig5.png", title=runs[0].spec.name)]
+    stimes = list(args.slice_times) if args.slice_times else [1.0, 1.1, 1.2, 1.25, 1.3]
+    if any(r.snapshots for r in runs):
+        figs.append(plot_slices(runs, stimes, args.out / "slices.png"))
+    if args.json:
+        print(json.dumps({"reference": ref_label, "runs": [s.as_dict() for s in summaries],
+                          "files": [str(args.out / "comparison.nc"), *map(str, figs)]},
+                         indent=1))
+    else:
+        print(format_table(summaries, ref_label))
+        print(f"\nwrote {args.out / 'comparison.nc'}, " + ", ".join(str(f) for f in figs))
+    return 0
+
+
 def cmd_scene(args) -> int:
     from sph.scene_fig1 import fig1
 
@@ -249,7 +315,7 @@ def cmd_scene(args) -> int:
 
 
 COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,
-            "run": cmd_run, "bench": cmd_bench, "scene": cmd_scene}
+            "run": cmd_run, "bench": cmd_bench, "compare": cmd_compare, "scene": cmd_scene}
 
 
 def main(argv: list[str] | None = None) -> int:

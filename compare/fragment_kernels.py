@@ -1,0 +1,161 @@
+"""Numba kernels of the fragment finder: SPH kernel deposition onto a uniform grid
+and the merge tree (union-find over cells in descending density)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _w_m4(q):
+    """M4 cubic spline shape (Bate & Burkert 1997 eq. 3) without 1/(pi h^3)."""
+    if q < 1.0:
+        return 1.0 - 1.5 * q * q + 0.75 * q * q * q
+    if q < 2.0:
+        t = 2.0 - q
+        return 0.25 * t * t * t
+    return 0.0
+
+
+@njit(cache=True)
+def deposit_sph(pos, mass, h, lower, dx, shape, h_floor):
+    """Kernel-interpolated density on the cell centres of a uniform grid.
+
+    rho(x_c) = sum_j m_j W(|x_c - x_j|, max(h_j, h_floor)).
+
+    pos (N,3) [cm], mass (N,) [g], h (N,) [cm], lower (3,) [cm] lower corner,
+    dx [cm], shape (3,) cells; returns rho, shape ``shape`` [g/cm^3].
+    ``h_floor`` (typically dx) keeps particles smaller than a cell from falling
+    between cell centres.
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    rho = np.zeros((nx, ny, nz))
+    for j in range(pos.shape[0]):
+        hj = max(h[j], h_floor)
+        r2max = 4.0 * hj * hj
+        norm = mass[j] / (np.pi * hj * hj * hj)
+        i0 = max(int(np.floor((pos[j, 0] - 2 * hj - lower[0]) / dx - 0.5)), 0)
+        i1 = min(int(np.ceil((pos[j, 0] + 2 * hj - lower[0]) / dx - 0.5)), nx - 1)
+        j0 = max(int(np.floor((pos[j, 1] - 2 * hj - lower[1]) / dx - 0.5)), 0)
+        j1 = min(int(np.ceil((pos[j, 1] + 2 * hj - lower[1]) / dx - 0.5)), ny - 1)
+        k0 = max(int(np.floor((pos[j, 2] - 2 * hj - lower[2]) / dx - 0.5)), 0)
+        k1 = min(int(np.ceil((pos[j, 2] + 2 * hj - lower[2]) / dx - 0.5)), nz - 1)
+        for a in range(i0, i1 + 1):
+            x = lower[0] + (a + 0.5) * dx - pos[j, 0]
+            for b in range(j0, j1 + 1):
+                y = lower[1] + (b + 0.5) * dx - pos[j, 1]
+                for c in range(k0, k1 + 1):
+                    z = lower[2] + (c + 0.5) * dx - pos[j, 2]
+                    r2 = x * x + y * y + z * z
+                    if r2 < r2max:
+                        rho[a, b, c] += norm * _w_m4(np.sqrt(r2) / hj)
+    return rho
+
+
+@njit(cache=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def merge_tree(rho, threshold, contrast, min_mass, cell_volume):
+    """Count fragments of a density field (3-D, uniform cells).
+
+    Cells above ``threshold`` are added in descending density; a cell touching
+    several components merges them at the saddle density s = rho(cell).  A
+    component is significant when its peak >= contrast * s and its mass above
+    s (sum of its cells' rho * cell_volume) >= min_mass; when two or more
+    significant components meet, each becomes (or stays) a fragment.  Returns
+    (n_fragments, peak flat indices (n_fragments,), fragment masses at merge).
+    """
+    nx, ny, nz = rho.shape
+    flat = rho.ravel()
+    cand = np.nonzero(flat > threshold)[0]
+    order = cand[np.argsort(-flat[cand])]
+    n = flat.size
+    parent = -np.ones(n, dtype=np.int64)
+    peak = np.zeros(n, dtype=np.int64)
+    cmass = np.zeros(n)
+    leaves = np.zeros(n, dtype=np.int64)
+    out_peaks = []
+    out_mass = []
+    nb = np.empty(6, dtype=np.int64)
+    for idx in order:
+        i = idx // (ny * nz)
+        j = (idx // nz) % ny
+        k = idx % nz
+        parent[idx] = idx
+        peak[idx] = idx
+        cmass[idx] = flat[idx] * cell_volume
+        m = 0
+        for d in range(6):
+            a, b, c = i, j, k
+            if d == 0:
+                a = i - 1
+            elif d == 1:
+                a = i + 1
+            elif d == 2:
+                b = j - 1
+            elif d == 3:
+                b = j + 1
+            elif d == 4:
+                c = k - 1
+            else:
+                c = k + 1
+            if a < 0 or a >= nx or b < 0 or b >= ny or c < 0 or c >= nz:
+                continue
+            q = (a * ny + b) * nz + c
+            if parent[q] < 0:
+                continue
+            r = _find(parent, q)
+            dup = False
+            for e in range(m):
+                if nb[e] == r:
+                    dup = True
+            if not dup:
+                nb[m] = r
+                m += 1
+        if m == 0:
+            continue
+        s = flat[idx]
+        nsig = 0
+        for e in range(m):
+            r = nb[e]
+            if leaves[r] > 0 or (flat[peak[r]] >= contrast * s and cmass[r] >= min_mass):
+                nsig += 1
+        root = nb[0]
+        for e in range(m):
+            if flat[peak[nb[e]]] > flat[peak[root]]:
+                root = nb[e]
+        total_leaves = 0
+        total_mass = cmass[idx]
+        for e in range(m):
+            r = nb[e]
+            if nsig >= 2 and leaves[r] == 0 and flat[peak[r]] >= contrast * s and \
+                    cmass[r] >= min_mass:
+                leaves[r] = 1
+                out_peaks.append(peak[r])
+                out_mass.append(cmass[r])
+            total_leaves += leaves[r]
+            total_mass += cmass[r]
+        for e in range(m):
+            parent[nb[e]] = root
+        parent[idx] = root
+        leaves[root] = total_leaves
+        cmass[root] = total_mass
+    # roots that never met another significant component are one fragment each
+    for idx in order:
+        if parent[idx] == idx and leaves[idx] == 0 and cmass[idx] >= min_mass and \
+                flat[peak[idx]] >= contrast * threshold:
+            out_peaks.append(peak[idx])
+            out_mass.append(cmass[idx])
+    peaks = np.empty(len(out_peaks), dtype=np.int64)
+    masses = np.empty(len(out_mass))
+    for e in range(len(out_peaks)):
+        peaks[e] = out_peaks[e]
+        masses[e] = out_mass[e]
+    return len(out_peaks), peaks, masses

@@ -1,0 +1,155 @@
+"""Figures for papers: the Fig. 5 layout (rho_max, rho_cen against t/t_ff) and
+Fig. 3/4-style density slices with velocity arrows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from cases.derived import jeans_number  # noqa: E402
+from cases.runfolder import Run  # noqa: E402
+
+from .align import crossing_time  # noqa: E402
+from .fields import Window, read_levels, read_particles, sample_levels, snapshot_kind  # noqa: E402
+from .fragment_kernels import deposit_sph  # noqa: E402
+from .report import run_label, snapshot_near  # noqa: E402
+
+SOLVER_STYLE = {"grid": dict(color="k", lw=2.0), "sph": dict(lw=1.3)}
+
+
+def plot_fig5(runs: list[Run], out: Path, title: str | None = None) -> Path:
+    """log rho_max and log rho_cen against t/t_ff for every run (paper Fig. 5 layout).
+
+    Each SPH run's rho_crit is a horizontal dotted line in its colour with a filled
+    dot where rho_max first passes it.  Writes ``out`` (PNG) and returns it.
+    """
+    fig, axes = plt.subplots(2, 1, figsize=(6.5, 8), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ci = 0
+    for run in runs:
+        ds = run.series
+        style = dict(SOLVER_STYLE[run.solver])
+        if run.solver == "sph":
+            style["color"] = colours[ci % len(colours)]
+            ci += 1
+        label = run_label(run)
+        t = ds["t_tff"].values
+        axes[0].plot(t, np.log10(ds["rho_max"].values), label=label, **style)
+        axes[1].plot(t, np.log10(ds["rho_cen"].values), label=label, **style)
+        if run.solver == "sph":
+            rc = float(ds.attrs["rho_crit"])
+            axes[0].axhline(np.log10(rc), color=style["color"], ls=":", lw=1)
+            tc = crossing_time(ds, "rho_max", rc)
+            if tc is not None:
+                axes[0].plot([tc], [np.log10(rc)], "o", color=style["color"], ms=6)
+    axes[0].set_ylabel(r"log $\rho_{\max}$ [g cm$^{-3}$]")
+    axes[1].set_ylabel(r"log $\rho_{\rm cen}$ [g cm$^{-3}$]")
+    axes[1].set_xlabel(r"$t / t_{\rm ff}$")
+    axes[0].legend(fontsize=8, loc="upper left")
+    if title:
+        axes[0].set_title(title)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=150)
+    plt.close(fig)
+    return out
+
+
+def slice_fields(path: Path, run: Run, half_width: float, cells: int = 128):
+    """Density, velocity and the 'heavy' mask on the z = 0 plane of a snapshot.
+
+    Returns (x [cm], y [cm], rho (n, n), vx, vy, heavy (n, n) bool): heavy is
+    rho > rho_crit for SPH and J > heating_eta without heating for the grid.
+    """
+    w = Window((half_width, half_width, 0.5 * 2 * half_width / cells), (cells, cells, 1))
+    x = w.centres(0)
+    y = w.centres(1)
+    if snapshot_kind(path) == "sph":
+        p = read_particles(path)
+        rho = deposit_sph(p["pos"], p["mass"], p["h"], w.lower, w.dx,
+                          np.array(w.cells, dtype=np.int64), 0.5 * w.dx)[:, :, 0]
+        near = np.abs(p["pos"][:, 2]) < np.maximum(p["h"], w.dx)
+        vx, vy = _binned_velocity(p["pos"][near], p["vel"][near], p["mass"][near], w)
+        heavy = rho > float(run.series.attrs["rho_crit"])
+    else:
+        levels = read_levels(path)
+        cs = run.spec.eos.cs
+        for lev in levels:
+            lev["J"] = jeans_number(lev["dx"], lev["rho"], cs)
+        xx, yy = np.meshgrid(x, y, indexing="ij")
+        z0 = 1e-6 * levels[-1]["dx"]
+        pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z0)])
+        rho = sample_levels(levels, pts, "rho").reshape(cells, cells)
+        vx = sample_levels(levels, pts, "vx").reshape(cells, cells)
+        vy = sample_levels(levels, pts, "vy").reshape(cells, cells)
+        heavy = sample_levels(levels, pts, "J").reshape(cells, cells) > run.spec.grid.heating_eta
+    return x, y, rho, vx, vy, heavy
+
+
+def _binned_velocity(pos, vel, mass, w: Window):
+    n = w.cells[0]
+    i = np.clip(((pos[:, 0] - w.lower[0]) / w.dx).astype(int), 0, n - 1)
+    j = np.clip(((pos[:, 1] - w.lower[1]) / w.dx).astype(int), 0, n - 1)
+    m = np.zeros((n, n))
+    px = np.zeros((n, n))
+    py = np.zeros((n, n))
+    np.add.at(m, (i, j), mass)
+    np.add.at(px, (i, j), mass * vel[:, 0])
+    np.add.at(py, (i, j), mass * vel[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(m > 0, px / m, np.nan), np.where(m > 0, py / m, np.nan)
+
+
+def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: float | None = None,
+                cells: int = 128) -> Path:
+    """Fig. 3/4-style panels: rows = runs, columns = times; log rho contours (0.5 dex),
+    velocity arrows and the heavy contour (rho_crit for SPH, J = heating_eta for the grid)."""
+    nr, nc = len(runs), len(times)
+    fig, axes = plt.subplots(nr, nc, figsize=(2.6 * nc, 2.6 * nr), squeeze=False)
+    for r, run in enumerate(runs):
+        hw = half_width if half_width is not None else 0.2 * run.spec.cloud.radius
+        for c, t in enumerate(times):
+            ax = axes[r, c]
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            snap = snapshot_near(run, t)
+            if c == 0:
+                ax.set_ylabel(run_label(run), fontsize=8)
+            if r == 0:
+                ax.set_title(f"t = {t:g} t$_{{ff}}$", fontsize=9)
+            if snap is None:
+                ax.text(0.5, 0.5, "no snapshot", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8)
+                continue
+            x, y, rho, vx, vy, heavy = slice_fields(snap, run, hw, cells)
+            au = 1.496e13
+            lr = np.log10(np.maximum(rho, 1e-30))
+            lo = np.floor(np.nanmin(lr[np.isfinite(lr) & (rho > 0)]) * 2) / 2 if np.any(
+                rho > 0) else -20
+            levels = np.arange(max(lo, np.nanmax(lr) - 4.0), np.nanmax(lr) + 0.01, 0.5)
+            if levels.size >= 2:
+                ax.contour(x / au, y / au, lr.T, levels=levels, colors="k", linewidths=0.5)
+            if np.any(heavy):
+                ax.contour(x / au, y / au, heavy.T.astype(float), levels=[0.5], colors="r",
+                           linewidths=2.0)
+            s = max(cells // 16, 1)
+            speed = np.hypot(vx[::s, ::s], vy[::s, ::s])
+            if np.any(np.nan_to_num(speed) > 0):
+                ax.quiver(x[::s] / au, y[::s] / au, vx[::s, ::s].T, vy[::s, ::s].T, scale=None,
+                          width=0.004, color="0.4")
+    fig.text(0.5, 0.005, "x, y [AU]; contours every 0.5 dex in density; red: "
+             "rho > rho_crit (SPH) or J > heating_eta without heating (grid)",
+             ha="center", fontsize=7)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
