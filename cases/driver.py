@@ -8,11 +8,15 @@ Solvers never write series rows themselves; they only answer the protocol.
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time
 from typing import Any, Protocol, TextIO
 
-from .runfolder import RunWriter
+from .checkpoint import write_checkpoint
+from .checkpoint import state_nbytes
+from .runfolder import RunWriter, ensure_space, storage_error
 from .spec import CaseSpec
 
 #: Seconds of wall time between progress lines.
@@ -48,6 +52,10 @@ class Solver(Protocol):
 
     def progress(self) -> dict[str, Any]:
         """Extra fields for the progress line (may be empty)."""
+
+    # Optional: checkpoint_state() -> dict of arrays/scalars, restore_state(dict),
+    # events() -> list of messages to report (e.g. the grid's Jeans guard),
+    # rho_crit_report() -> where and how much mass is above rho_crit (SPH).
 
 
 def _fmt_duration(s: float) -> str:
@@ -110,46 +118,214 @@ def output_times(spec: CaseSpec, t_end_tff: float, every_tff: float) -> list[flo
     return times
 
 
+class NumericalFailure(RuntimeError):
+    """A solver state that cannot be continued (NaN, negative density, a time step
+    below its floor, a Poisson solve that did not converge).
+
+    Solvers raise it with what failed, where (index or position), the time [s]
+    and the step; the driver writes a diagnostic snapshot and stops the run.
+    """
+
+    def __init__(self, quantity: str, where: str, t: float, step: int, detail: str = ""):
+        self.quantity, self.where, self.t, self.step = quantity, where, t, step
+        self.detail = detail
+        super().__init__(f"{quantity} at {where}, t = {t:.6e} s, step {step}"
+                         + (f": {detail}" if detail else ""))
+
+
+class RunInterrupted(Exception):
+    """SIGINT or SIGTERM arrived; the driver has written a checkpoint."""
+
+    def __init__(self, signum: int, checkpoint: str | None):
+        self.signum = signum
+        self.checkpoint = checkpoint
+        super().__init__(signal.Signals(signum).name)
+
+    @property
+    def exit_status(self) -> int:
+        """130 for SIGINT, 143 for SIGTERM (128 + signal number)."""
+        return 128 + self.signum
+
+
+class _SignalFlag:
+    """Records SIGINT/SIGTERM instead of dying, so the loop can stop at a step boundary."""
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        return False
+
+
+def check_diagnostics(diag: dict[str, float], t: float, step: int) -> None:
+    """Refuse a series row with a NaN, an infinity or a non-positive density or mass."""
+    for key in ("rho_max", "rho_cen", "mass"):
+        v = diag.get(key)
+        if v is None:
+            continue
+        if not math.isfinite(v):
+            raise NumericalFailure(key, "diagnostics", t, step, f"value {v}")
+        if v <= 0:
+            raise NumericalFailure(key, "diagnostics", t, step, f"non-positive value {v}")
+
+
+def _snapshot_estimate(solver) -> int:
+    """Bytes a snapshot will take: the solver's own estimate, else its checkpoint state."""
+    if hasattr(solver, "snapshot_nbytes"):
+        return int(solver.snapshot_nbytes())
+    if hasattr(solver, "checkpoint_state"):
+        return state_nbytes(solver.checkpoint_state())
+    return 1 << 20
+
+
+def _supports_checkpoints(solver) -> bool:
+    return hasattr(solver, "checkpoint_state") and hasattr(solver, "restore_state")
+
+
 def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                    until_tff: float | None = None, stream: TextIO | None = sys.stdout,
-                   progress_interval: float = PROGRESS_INTERVAL_S) -> dict[str, Any]:
+                   progress_interval: float = PROGRESS_INTERVAL_S,
+                   resume: dict[str, Any] | None = None,
+                   stop_at_rho_crit: bool = False) -> dict[str, Any]:
     """Drive ``solver`` to ``until_tff`` (default ``time.t_end``) writing into ``writer``.
 
     Series rows at every ``output.every``, snapshots at every ``output.snapshot_every``
-    (in t_ff units, quoted), progress lines every ``progress_interval`` seconds.
-    Returns a summary dict (wall_s, steps, updates, t_tff).
+    (in t_ff units, quoted), progress lines every ``progress_interval`` seconds, and
+    checkpoints every ``output.checkpoint_every`` wall-clock minutes and every
+    ``output.checkpoint_every_tff``.  ``resume`` is the driver part of a checkpoint
+    whose solver state has already been restored.  SIGINT/SIGTERM write a
+    checkpoint and raise :class:`RunInterrupted`; a :class:`NumericalFailure`
+    writes ``failure.hdf5`` (the bad state) and propagates.  With
+    ``stop_at_rho_crit`` an SPH run ends when rho_max first passes rho_crit.
+    Returns a summary dict (wall_s, steps, updates, t_tff, stopped).
     """
     t_unit = spec.time.t_ff_quoted
     t_end_tff = spec.time.t_end if until_tff is None else until_tff
     outs = output_times(spec, t_end_tff, spec.output.every)
     snap_every = spec.output.snapshot_every
+    ck_wall = spec.output.checkpoint_every * 60.0
+    ck_tff = spec.output.checkpoint_every_tff
     prog = Progress(stream, solver.t, t_end_tff * t_unit, t_unit, solver.unit,
                     progress_interval)
+    wall_before = 0.0
+    snap_index, next_snap, ck_index = 0, 0.0, 0
+    first_out = 0
+    if resume is not None:
+        wall_before = float(resume["wall_s"])
+        snap_index = int(resume["snap_index"])
+        next_snap = float(resume["next_snap"])
+        ck_index = int(resume["checkpoint_index"]) + 1
+        first_out = int(resume["next_output"])
     start = time.perf_counter()
-    snap_index = 0
-    next_snap = 0.0
-    writer.log(f"start {solver.name} {solver.resolution()} to t/t_ff = {t_end_tff}")
-    for t_out in outs:
-        t_target = t_out * t_unit
-        while solver.t < t_target * (1 - 1e-12):
-            prog.add(solver.step(t_target))
-            diag_rho = getattr(solver, "rho_max", None)
-            prog.maybe_print(solver.t, solver.steps, diag_rho, solver.progress())
-        diag = solver.diagnostics()
-        row = {"t": solver.t, "t_tff": solver.t / t_unit, "wall_s": time.perf_counter() - start}
-        row.update(diag)
-        writer.append(row)
-        if t_out >= next_snap - 1e-9 or t_out == outs[-1]:
-            attrs = {"index": snap_index, "t": solver.t, "t_tff": solver.t / t_unit}
-            solver.write_snapshot(writer.snapshot_path(snap_index), attrs)
-            snap_index += 1
-            next_snap += snap_every
-            while next_snap <= t_out + 1e-9:
-                next_snap += snap_every
-        writer.log(f"t/t_ff={solver.t / t_unit:.4f} rho_max={diag['rho_max']:.4e} "
-                   f"rho_cen={diag['rho_cen']:.4e} steps={solver.steps}")
+    last_ck_wall = start
+    next_ck_tff = (math.floor(solver.t / t_unit / ck_tff + 1e-9) + 1) * ck_tff
+    rho_crit = solver.series_attrs().get("rho_crit") if solver.name == "sph" else None
+    crit_passed = bool(resume.get("rho_crit_passed", False)) if resume else False
+    can_ck = _supports_checkpoints(solver)
+    if not can_ck:
+        writer.log("this solver does not write checkpoints")
+
+    def elapsed() -> float:
+        return wall_before + time.perf_counter() - start
+
+    def checkpoint(next_output: int) -> str | None:
+        nonlocal ck_index, last_ck_wall
+        if not can_ck:
+            return None
+        driver = {"t": solver.t, "steps": solver.steps, "wall_s": elapsed(),
+                  "snap_index": snap_index, "next_snap": next_snap, "next_output": next_output,
+                  "checkpoint_index": ck_index, "rho_crit_passed": crit_passed,
+                  "case": spec.name}
+        path = write_checkpoint(writer.path, ck_index, driver, solver.checkpoint_state())
+        writer.log(f"checkpoint {path.name} at t/t_ff = {solver.t / t_unit:.4f}")
+        ck_index += 1
+        last_ck_wall = time.perf_counter()
+        return str(path)
+
+    def say(msg: str) -> None:
+        writer.log(msg)
+        if stream is not None:
+            print(msg, file=stream, flush=True)
+
+    writer.log(f"{'resume' if resume else 'start'} {solver.name} {solver.resolution()} "
+               f"at t/t_ff = {solver.t / t_unit:.4f} to t/t_ff = {t_end_tff}")
+    stopped = ""
+    with _SignalFlag() as flag:
+        try:
+            for k in range(first_out, len(outs)):
+                t_target = outs[k] * t_unit
+                while solver.t < t_target * (1 - 1e-12):
+                    if flag.signum is not None:
+                        path = checkpoint(k)
+                        raise RunInterrupted(flag.signum, path)
+                    prog.add(solver.step(t_target))
+                    rho_now = getattr(solver, "rho_max", None)
+                    prog.maybe_print(solver.t, solver.steps, rho_now, solver.progress())
+                    for event in (solver.events() if hasattr(solver, "events") else ()):
+                        say(f"{solver.name}: {event}")
+                    if rho_crit is not None and not crit_passed and rho_now is not None \
+                            and rho_now > rho_crit:
+                        crit_passed = True
+                        info = solver.rho_crit_report() if hasattr(
+                            solver, "rho_crit_report") else ""
+                        say(f"{solver.name}: rho_max = {rho_now:.3e} passed rho_crit = "
+                            f"{rho_crit:.3e} at t/t_ff = {solver.t / t_unit:.4f} (step "
+                            f"{solver.steps}){'; ' + info if info else ''}: the Jeans mass is "
+                            "no longer resolved (Bate & Burkert 1997, eq. 7)")
+                        if stop_at_rho_crit:
+                            stopped = "stopped at rho_crit (--stop-at-rho-crit)"
+                            break
+                diag = solver.diagnostics()
+                check_diagnostics(diag, solver.t, solver.steps)
+                row = {"t": solver.t, "t_tff": solver.t / t_unit, "wall_s": elapsed()}
+                row.update(diag)
+                writer.append(row)
+                t_out = solver.t / t_unit
+                if stopped or t_out >= next_snap - 1e-9 or k == len(outs) - 1:
+                    attrs = {"index": snap_index, "t": solver.t, "t_tff": t_out}
+                    snap = writer.snapshot_path(snap_index)
+                    ensure_space(snap.parent, _snapshot_estimate(solver), snap.name)
+                    try:
+                        solver.write_snapshot(snap, attrs)
+                    except (OSError, RuntimeError) as exc:
+                        snap.unlink(missing_ok=True)
+                        raise storage_error(snap, exc) from None
+                    snap_index += 1
+                    next_snap += snap_every
+                    while next_snap <= t_out + 1e-9:
+                        next_snap += snap_every
+                writer.log(f"t/t_ff={t_out:.4f} rho_max={diag['rho_max']:.4e} "
+                           f"rho_cen={diag['rho_cen']:.4e} steps={solver.steps}")
+                if stopped:
+                    break
+                now = time.perf_counter()
+                if k < len(outs) - 1 and (now - last_ck_wall >= ck_wall
+                                          or t_out >= next_ck_tff - 1e-9):
+                    checkpoint(k + 1)
+                    while next_ck_tff <= t_out + 1e-9:
+                        next_ck_tff += ck_tff
+        except NumericalFailure as exc:
+            bad = writer.path / "failure.hdf5"
+            try:
+                solver.write_snapshot(bad, {"t": solver.t, "t_tff": solver.t / t_unit,
+                                            "failure": str(exc)})
+                writer.log(f"diagnostic snapshot of the failed state: {bad}")
+            except Exception as snap_exc:  # the state may be too broken to write
+                writer.log(f"could not write the diagnostic snapshot: {snap_exc}")
+            raise
     prog.maybe_print(solver.t, solver.steps, writer.rows[-1]["rho_max"], solver.progress(),
                      force=True)
-    wall = time.perf_counter() - start
-    return {"wall_s": wall, "steps": solver.steps, "updates": prog.updates,
-            "t_tff": solver.t / t_unit}
+    return {"wall_s": elapsed(), "steps": solver.steps, "updates": prog.updates,
+            "t_tff": solver.t / t_unit, "stopped": stopped}

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -53,6 +54,20 @@ STATES = ("running", "complete", "failed", "interrupted")
 
 class RunFolderError(RuntimeError):
     """A run folder that is missing, malformed or inconsistent; one-line message."""
+
+
+class StorageError(OSError):
+    """A file of the run could not be written (full disk, unwritable folder)."""
+
+
+def storage_error(path: Path, exc: BaseException) -> StorageError:
+    """A one-line :class:`StorageError` from an OSError or an HDF5 write failure."""
+    text = getattr(exc, "strerror", None) or str(exc)
+    if "No space left on device" in str(exc):
+        text = "No space left on device"
+    elif "Permission denied" in str(exc) or "Read-only file system" in str(exc):
+        text = "Permission denied" if "Permission" in str(exc) else "Read-only file system"
+    return StorageError(f"cannot write {path}: {text}")
 
 
 def toml_dumps(data: dict[str, Any]) -> str:
@@ -94,9 +109,28 @@ def _key(k: str) -> str:
     return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
 
 
+#: Bytes kept free beyond every write's estimate (HDF5 metadata, the log).
+SPACE_MARGIN = 64 * 1024
+
+
+def ensure_space(path: Path, nbytes: int, what: str) -> None:
+    """Refuse a write of about ``nbytes`` that would not fit on the disk of ``path``.
+
+    HDF5 does not fail cleanly on a full disk (it may abort the process), so
+    every file of a run is checked against the free space before it is written.
+    """
+    folder = path if path.is_dir() else path.parent
+    free = shutil.disk_usage(folder).free
+    if free < nbytes + SPACE_MARGIN:
+        raise StorageError(f"cannot write {what} in {folder}: No space left on device "
+                           f"(needs ~{(nbytes + SPACE_MARGIN) / 1024:.0f} kB, "
+                           f"{free / 1024:.0f} kB free)")
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file, fsync and rename."""
     tmp = path.with_name(f".{path.name}.tmp")
+    ensure_space(path.parent, len(data), path.name)
     with open(tmp, "wb") as fh:
         fh.write(data)
         fh.flush()
@@ -130,6 +164,12 @@ def provenance(command: list[str] | None = None) -> dict[str, Any]:
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "versions": versions,
     }
+
+
+def spec_differences(a: CaseSpec, b: CaseSpec) -> list[tuple[str, Any, Any]]:
+    """(key, value in a, value in b) for every key that differs (names excluded)."""
+    fa, fb = a.flat(), b.flat()
+    return [(k, fa[k], fb[k]) for k in fa if fa[k] != fb[k]]
 
 
 def folder_holds_run(path: Path) -> bool:
@@ -168,6 +208,52 @@ class RunWriter:
         atomic_write_bytes(self.path / "run.toml", toml_dumps(meta).encode())
         self._log = open(self.path / "run.log", "a", buffering=1)
         self.set_status("running", t=0.0)
+
+    @classmethod
+    def resume(cls, path: str | Path, spec: CaseSpec, t_resume: float,
+               snapshots_kept: int) -> RunWriter:
+        """Reopen a run folder to continue it from time ``t_resume`` [s].
+
+        Refuses a folder whose spec differs from ``spec`` (naming the keys).
+        Series rows after ``t_resume`` and snapshots numbered ``snapshots_kept``
+        or higher (written after the checkpoint) are dropped, so that the
+        continued run leaves no gaps and no duplicates.
+        """
+        import xarray as xr
+
+        path = Path(path)
+        try:
+            meta = tomllib.loads((path / "run.toml").read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise RunFolderError(f"{path}: cannot resume, run.toml unreadable ({exc})") from None
+        old = spec_from_dict(meta["spec"], source=str(path / "run.toml"))
+        diff = spec_differences(old, spec)
+        if diff:
+            raise RunFolderError(
+                f"{path} holds a run of a different spec; differing keys: " + ", ".join(
+                    f"{k} ({a!r} there, {b!r} requested)" for k, a, b in diff))
+        self = cls.__new__(cls)
+        self.path = path
+        self.spec = spec
+        self.solver = meta["run"]["solver"]
+        self.resolution = meta["run"]["resolution"]
+        self.provenance = meta["run"]
+        self.rows = []
+        with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
+            self.attrs = {k: v for k, v in ds.attrs.items()
+                          if k not in ("case", "solver", "resolution", "t_ff_quoted")}
+            keys = list(ds.data_vars)
+            for i in range(ds.sizes["time"]):
+                row = {k: float(ds[k].values[i]) for k in keys}
+                if row["t"] <= t_resume * (1 + 1e-12):
+                    self.rows.append(row)
+        for snap in sorted((path / "snapshots").glob("snapshot_*.hdf5")):
+            if int(snap.stem.split("_")[1]) >= snapshots_kept:
+                snap.unlink()
+        self._log = open(path / "run.log", "a", buffering=1)
+        self.flush()
+        self.set_status("running", t=t_resume)
+        return self
 
     @property
     def snapshot_dir(self) -> Path:
@@ -219,8 +305,13 @@ class RunWriter:
         """Write series.nc atomically."""
         ds = self.dataset()
         tmp = self.path / ".series.nc.tmp"
-        ds.to_netcdf(tmp, engine="h5netcdf")
-        os.replace(tmp, self.path / "series.nc")
+        ensure_space(self.path, 2 * ds.nbytes + 16 * 1024, "series.nc")
+        try:
+            ds.to_netcdf(tmp, engine="h5netcdf")
+            os.replace(tmp, self.path / "series.nc")
+        except (OSError, RuntimeError) as exc:
+            tmp.unlink(missing_ok=True)
+            raise storage_error(self.path / "series.nc", exc) from None
 
     def close(self, state: str = "complete", message: str = "") -> None:
         """Final status and close the log."""

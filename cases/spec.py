@@ -129,6 +129,8 @@ class Output:
                                min_open=True)
     checkpoint_every: float = _f(10.0, "min", "wall-clock minutes between checkpoints",
                                  min=0.0, min_open=True)
+    checkpoint_every_tff: float = _f(0.1, "t_ff", "simulated time between checkpoints",
+                                     min=0.0, min_open=True)
 
 
 SECTIONS: dict[str, type] = {

@@ -95,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="overwrite a folder that holds a run")
     s.add_argument("--petsc-options", default=None, metavar="OPTS",
                    help='PETSc options for the grid Poisson solver, e.g. "-grav_ksp_monitor"')
+    s.add_argument("--resume", action="store_true",
+                   help="continue the run in the folder from its newest valid checkpoint")
+    s.add_argument("--stop-at-rho-crit", action="store_true",
+                   help="SPH: end the run when rho_max first passes rho_crit (eq. 7)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
 
     s = sub.add_parser("bench", help="benchmarks (numbers, JSON with --json)")
@@ -239,12 +243,17 @@ def cmd_run(args) -> int:
         check_fits(spec, s)
     mods = {s: _solver_module(s) for s in solvers}
     base = args.out if args.out is not None else Path("runs") / f"{spec.name}-{args.solver}"
+    if args.resume and args.force:
+        raise UserError("--resume and --force exclude each other")
     status = 0
     for s in solvers:
         out = base / s if args.solver == "both" else base
-        status = max(status, run_case(mods[s], spec, s, out, until=args.until,
-                                      force=args.force, quiet=args.quiet,
-                                      petsc_options=args.petsc_options))
+        code = run_case(mods[s], spec, s, out, until=args.until, force=args.force,
+                        quiet=args.quiet, petsc_options=args.petsc_options,
+                        resume=args.resume, stop_at_rho_crit=args.stop_at_rho_crit)
+        if code >= 128:  # interrupted: do not start the next solver
+            return code
+        status = max(status, code)
     return status
 
 

@@ -6,10 +6,13 @@ import sys
 import time
 from pathlib import Path
 
+from cases.checkpoint import CheckpointError, newest_valid_checkpoint
 from cases.derived import derive, grid_cell_count, grid_memory_bytes, sph_memory_bytes
-from cases.driver import run_simulation
-from cases.runfolder import RunWriter
+from cases.driver import NumericalFailure, RunInterrupted, run_simulation
+from cases.runfolder import RunFolderError, RunWriter, folder_holds_run
 from cases.spec import CaseSpec, SpecError
+
+EXIT_FAILED = 1
 
 
 def memory_estimate(spec: CaseSpec, solver: str) -> int:
@@ -32,34 +35,83 @@ def check_fits(spec: CaseSpec, solver: str) -> None:
                         f"{have / 2**30:.1f} GiB")
 
 
+def _open_run(module, spec, solver, out, force, resume, options):
+    """Build the solver and its writer, from scratch or from the newest checkpoint."""
+    sim = module.build_solver(spec, **options)
+    if resume and folder_holds_run(out):
+        found = newest_valid_checkpoint(out)
+        if found is None:
+            raise RunFolderError(f"{out} holds no valid checkpoint to resume from; use "
+                                 "--force to start it again")
+        path, driver, state = found
+        if not hasattr(sim, "restore_state"):
+            raise RunFolderError(f"the {solver} solver cannot resume from checkpoints")
+        writer = RunWriter.resume(out, spec, driver["t"], int(driver["snap_index"]))
+        sim.restore_state(state)
+        writer.log(f"resumed from {path.name} at t/t_ff = "
+                   f"{driver['t'] / spec.time.t_ff_quoted:.4f}")
+        return sim, writer, driver
+    writer = RunWriter(out, spec, solver, sim.resolution(), attrs=dict(sim.series_attrs()),
+                       force=force)
+    return sim, writer, None
+
+
 def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | None = None,
              force: bool = False, quiet: bool = False, petsc_options: str | None = None,
-             stream=None) -> int:
-    """Build ``module``'s solver for ``spec`` and run it into ``out``; exit status."""
+             resume: bool = False, stop_at_rho_crit: bool = False, stream=None) -> int:
+    """Build ``module``'s solver for ``spec`` and run it into ``out``; exit status.
+
+    0: complete; 1: failed (numerical failure, storage fault); 130/143: interrupted
+    by SIGINT/SIGTERM after writing a checkpoint.
+    """
     stream = stream if stream is not None else (None if quiet else sys.stdout)
     check_fits(spec, solver)
+    if not resume and not force and folder_holds_run(Path(out)):
+        raise RunFolderError(f"{out} already holds a run; use --force to overwrite it or "
+                             "--resume to continue it")
     options = {"petsc_options": petsc_options} if solver == "grid" and petsc_options else {}
     t0 = time.perf_counter()
-    sim = module.build_solver(spec, **options)
+    sim, writer, driver = _open_run(module, spec, solver, Path(out), force, resume, options)
     setup_s = time.perf_counter() - t0
-    attrs = dict(sim.series_attrs())
-    writer = RunWriter(out, spec, solver, sim.resolution(), attrs=attrs, force=force)
     writer.log(f"set-up (initial conditions, compilation) {setup_s:.1f} s")
     if stream is not None:
-        d = derive(spec)
-        print(f"{solver}: case {spec.name}, {sim.resolution()}, to t/t_ff = "
-              f"{until if until is not None else spec.time.t_end} -> {out}", file=stream)
+        print(f"{solver}: case {spec.name}, {sim.resolution()}, "
+              f"{'resuming at t/t_ff = %.4f, ' % (sim.t / spec.time.t_ff_quoted) if driver else ''}"
+              f"to t/t_ff = {until if until is not None else spec.time.t_end} -> {out}",
+              file=stream)
         if solver == "sph":
-            print(f"{solver}: rho_crit = {d.rho_crit:.3e} g/cm^3 (eq. 7)", file=stream)
+            print(f"{solver}: rho_crit = {derive(spec).rho_crit:.3e} g/cm^3 (eq. 7)",
+                  file=stream)
+    t_tff = spec.time.t_ff_quoted
     try:
-        summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream)
-    except Exception as exc:  # a failed run is recorded, then reported
-        writer.close("failed", f"{type(exc).__name__}: {exc}")
-        print(f"sphgrid: {solver} run failed at t/t_ff = {sim.t / spec.time.t_ff_quoted:.4f}: "
-              f"{type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    writer.close("complete", f"wall {summary['wall_s']:.1f} s, {summary['steps']} steps")
+        summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream,
+                                 resume=driver, stop_at_rho_crit=stop_at_rho_crit)
+    except RunInterrupted as exc:
+        where = f"checkpoint {Path(exc.checkpoint).name}" if exc.checkpoint else "no checkpoint"
+        writer.close("interrupted", f"{exc} at t/t_ff = {sim.t / t_tff:.4f}, {where}")
+        print(f"sphgrid: {solver} run interrupted by {exc} at t/t_ff = {sim.t / t_tff:.4f}; "
+              f"{where} written; continue with the same command and --resume", file=sys.stderr)
+        return exc.exit_status
+    except NumericalFailure as exc:
+        writer.close("failed", str(exc))
+        print(f"sphgrid: {solver} run failed: {exc} (t/t_ff = {exc.t / t_tff:.4f}); state "
+              f"written to {writer.path / 'failure.hdf5'}; the last good checkpoint is kept",
+              file=sys.stderr)
+        return EXIT_FAILED
+    except (CheckpointError, OSError) as exc:
+        msg = str(exc) if isinstance(exc, CheckpointError) else (
+            f"cannot write to {out}: {exc.strerror or exc}")
+        try:
+            writer.close("failed", msg)
+        except OSError:
+            pass
+        print(f"sphgrid: {solver} run stopped: {msg}; the last checkpoint is kept",
+              file=sys.stderr)
+        return EXIT_FAILED
+    note = summary["stopped"] or f"wall {summary['wall_s']:.1f} s, {summary['steps']} steps"
+    writer.close("complete", note)
     if stream is not None:
         print(f"{solver}: done, t/t_ff = {summary['t_tff']:.4f}, {summary['steps']} steps, "
-              f"wall {summary['wall_s']:.1f} s (+ set-up {setup_s:.1f} s) -> {out}", file=stream)
+              f"wall {summary['wall_s']:.1f} s (+ set-up {setup_s:.1f} s)"
+              f"{', ' + summary['stopped'] if summary['stopped'] else ''} -> {out}", file=stream)
     return 0

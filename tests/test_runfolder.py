@@ -7,6 +7,7 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
+from toy_solver import ToySolver
 
 from cases.driver import output_times, run_simulation
 from cases.runfolder import (
@@ -18,46 +19,6 @@ from cases.runfolder import (
     validate_run,
 )
 from cases.spec import load_case
-
-
-class ToySolver:
-    """A protocol-complete solver with a closed-form state: rho_max = rho0 exp(t/tau)."""
-
-    name = "sph"
-    unit = "particles"
-
-    def __init__(self, spec, dt):
-        self.spec = spec
-        self.t = 0.0
-        self.steps = 0
-        self.dt = dt
-        self.tau = spec.time.t_ff_quoted
-
-    @property
-    def rho_max(self):
-        return 1e-18 * np.exp(self.t / self.tau)
-
-    def resolution(self):
-        return "N=100"
-
-    def series_attrs(self):
-        return {"rho_crit": 1e-15}
-
-    def step(self, t_stop):
-        self.t = min(self.t + self.dt, t_stop)
-        self.steps += 1
-        return 100
-
-    def diagnostics(self):
-        return {"rho_max": self.rho_max, "rho_cen": 0.5 * self.rho_max, "mass": 2e33,
-                "e_kin": 1.0, "e_grav": -2.0, "e_therm": 0.5, "l_z": 3.0, "n_bins": 1.0}
-
-    def write_snapshot(self, path, attrs):
-        with h5py.File(path, "w") as f:
-            f.attrs.update(attrs)
-
-    def progress(self):
-        return {}
 
 
 @pytest.fixture
