@@ -14,8 +14,7 @@ import threading
 import time
 from typing import Any, Protocol, TextIO
 
-from .checkpoint import write_checkpoint
-from .checkpoint import state_nbytes
+from .checkpoint import state_nbytes, write_checkpoint
 from .runfolder import RunWriter, ensure_space, storage_error
 from .spec import CaseSpec
 

@@ -13,13 +13,13 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
+from toy_solver import ToyModule
 
 from cases import checkpoint as ck
 from cases.checkpoint import CheckpointError, newest_valid_checkpoint, write_checkpoint
-from cases.runfolder import RunFolderError, RunWriter
+from cases.runfolder import RunFolderError
 from cases.spec import load_case
 from compare.runner import run_case
-from toy_solver import ToyModule
 
 SPEC = load_case("bb93", ["output.every=0.05", "output.snapshot_every=0.1",
                           "output.checkpoint_every_tff=0.1"])
