@@ -202,6 +202,7 @@ class RunWriter:
         self.resolution = resolution
         self.attrs = dict(attrs or {})
         self.rows: list[dict[str, float]] = []
+        self.previous_status: dict[str, Any] = {}
         self.provenance = provenance(command)
         meta = {"run": {"solver": solver, "case": spec.name, "resolution": resolution,
                         **self.provenance}, "spec": spec.to_dict()}
@@ -247,6 +248,10 @@ class RunWriter:
                 row = {k: float(ds[k].values[i]) for k in keys}
                 if row["t"] <= t_resume * (1 + 1e-12):
                     self.rows.append(row)
+        try:
+            self.previous_status = json.loads((path / "status.json").read_text())
+        except (OSError, ValueError):
+            self.previous_status = {}
         for snap in sorted((path / "snapshots").glob("snapshot_*.hdf5")):
             if int(snap.stem.split("_")[1]) >= snapshots_kept:
                 snap.unlink()
@@ -268,11 +273,13 @@ class RunWriter:
         """Append a time-stamped line to run.log."""
         self._log.write(f"{time.strftime('%H:%M:%S')} {message}\n")
 
-    def set_status(self, state: str, t: float, message: str = "") -> None:
-        """Write status.json (state, t [s], message)."""
+    def set_status(self, state: str, t: float, message: str = "",
+                   extra: dict[str, Any] | None = None) -> None:
+        """Write status.json (state, t [s], message, and ``extra`` such as cpu_s)."""
         assert state in STATES
         data = {"state": state, "t": t, "t_tff": t / self.spec.time.t_ff_quoted,
-                "message": message, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+                "message": message, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                **(extra or {})}
         atomic_write_bytes(self.path / "status.json", json.dumps(data, indent=1).encode())
 
     def append(self, row: dict[str, float]) -> None:
@@ -313,10 +320,11 @@ class RunWriter:
             tmp.unlink(missing_ok=True)
             raise storage_error(self.path / "series.nc", exc) from None
 
-    def close(self, state: str = "complete", message: str = "") -> None:
-        """Final status and close the log."""
+    def close(self, state: str = "complete", message: str = "",
+              extra: dict[str, Any] | None = None) -> None:
+        """Final status (with ``extra`` numbers such as cpu_s, peak_rss_mb) and close the log."""
         t = self.rows[-1]["t"] if self.rows else 0.0
-        self.set_status(state, t, message)
+        self.set_status(state, t, message, extra)
         self.log(f"run {state}{': ' + message if message else ''}")
         self._log.close()
 

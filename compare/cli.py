@@ -66,6 +66,21 @@ def _float_list(text: str) -> tuple[float, ...]:
     return vals
 
 
+def _int_list(text: str) -> tuple[int, ...]:
+    vals = []
+    for x in text.split(","):
+        if not x.strip():
+            continue
+        try:
+            v = float(x)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{x!r} is not a number") from None
+        if not math.isfinite(v) or v < 0 or not v.is_integer():
+            raise argparse.ArgumentTypeError(f"{x!r} must be a non-negative integer")
+        vals.append(int(v))
+    return tuple(vals)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sphgrid command."""
     p = _Parser(prog="sphgrid", description=__doc__.split("\n\n")[0])
@@ -126,6 +141,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fragment peak-to-saddle factor (default 3)")
     s.add_argument("--min-mass", type=_positive_float, default=None,
                    help="minimum fragment mass [M_sun] (default 0.002)")
+
+    s = sub.add_parser("converge", help="a convergence study of both methods")
+    _add_case(s)
+    s.add_argument("--sph-n", type=_int_list, default=(), metavar="N,N,...",
+                   help="SPH particle numbers, e.g. 1e4,2e4,4e4")
+    s.add_argument("--grid-levels", type=_int_list, default=(), metavar="L,L,...",
+                   help="numbers of nested grid levels, e.g. 0,1,2")
+    s.add_argument("--until", type=_positive_float, default=None, metavar="T",
+                   help="end time in t_ff (default: the case's time.t_end)")
+    s.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                   help="runs at a time, each in its own process (default 1)")
+    s.add_argument("--out", type=Path, default=None,
+                   help="study folder (default runs/converge-CASE)")
 
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
@@ -314,6 +342,20 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_converge(args) -> int:
+    from .converge import converge
+
+    if not args.sph_n and not args.grid_levels:
+        raise UserError("converge: give --sph-n and/or --grid-levels")
+    spec = load_case(args.case, args.overrides)
+    for n in args.sph_n:
+        spec.replace(**{"sph.n_particles": n})
+    until = args.until if args.until is not None else spec.time.t_end
+    out = args.out if args.out is not None else Path("runs") / f"converge-{spec.name}"
+    return converge(args.case, args.overrides, list(args.sph_n), list(args.grid_levels), until,
+                    args.workers, out)
+
+
 def cmd_scene(args) -> int:
     from sph.scene_fig1 import fig1
 
@@ -324,7 +366,8 @@ def cmd_scene(args) -> int:
 
 
 COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,
-            "run": cmd_run, "bench": cmd_bench, "compare": cmd_compare, "scene": cmd_scene}
+            "run": cmd_run, "bench": cmd_bench, "compare": cmd_compare,
+            "converge": cmd_converge, "scene": cmd_scene}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
 from pathlib import Path
@@ -83,17 +84,27 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
             print(f"{solver}: rho_crit = {derive(spec).rho_crit:.3e} g/cm^3 (eq. 7)",
                   file=stream)
     t_tff = spec.time.t_ff_quoted
+    usage0 = resource.getrusage(resource.RUSAGE_SELF)
+
+    def cost() -> dict:
+        u = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = (u.ru_utime - usage0.ru_utime) + (u.ru_stime - usage0.ru_stime)
+        prev = writer.previous_status
+        return {"cpu_s": cpu + float(prev.get("cpu_s", 0.0)),
+                "peak_rss_mb": max(u.ru_maxrss / 1024.0, float(prev.get("peak_rss_mb", 0.0))),
+                "setup_s": setup_s}
+
     try:
         summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream,
                                  resume=driver, stop_at_rho_crit=stop_at_rho_crit)
     except RunInterrupted as exc:
         where = f"checkpoint {Path(exc.checkpoint).name}" if exc.checkpoint else "no checkpoint"
-        writer.close("interrupted", f"{exc} at t/t_ff = {sim.t / t_tff:.4f}, {where}")
+        writer.close("interrupted", f"{exc} at t/t_ff = {sim.t / t_tff:.4f}, {where}", cost())
         print(f"sphgrid: {solver} run interrupted by {exc} at t/t_ff = {sim.t / t_tff:.4f}; "
               f"{where} written; continue with the same command and --resume", file=sys.stderr)
         return exc.exit_status
     except NumericalFailure as exc:
-        writer.close("failed", str(exc))
+        writer.close("failed", str(exc), cost())
         print(f"sphgrid: {solver} run failed: {exc} (t/t_ff = {exc.t / t_tff:.4f}); state "
               f"written to {writer.path / 'failure.hdf5'}; the last good checkpoint is kept",
               file=sys.stderr)
@@ -109,7 +120,7 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
               file=sys.stderr)
         return EXIT_FAILED
     note = summary["stopped"] or f"wall {summary['wall_s']:.1f} s, {summary['steps']} steps"
-    writer.close("complete", note)
+    writer.close("complete", note, cost())
     if stream is not None:
         print(f"{solver}: done, t/t_ff = {summary['t_tff']:.4f}, {summary['steps']} steps, "
               f"wall {summary['wall_s']:.1f} s (+ set-up {setup_s:.1f} s)"

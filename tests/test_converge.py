@@ -1,0 +1,55 @@
+"""The convergence study: table, Jeans flags, skipping complete runs, the chart."""
+
+import json
+
+import pytest
+from synthetic_runs import SPEC, write_run
+
+from cases.runfolder import read_run
+from compare.converge import Job, job_done, plan_jobs, plot_speed_accuracy, study_table
+
+
+@pytest.fixture
+def study(tmp_path):
+    runs = []
+    for n, shift in [(10000, 0.06), (20000, 0.02), (40000, 0.0)]:
+        spec = SPEC.replace(**{"sph.n_particles": n})
+        runs.append(write_run(tmp_path / f"sph-N{n}", "sph", shift, f"N={n}", spec=spec))
+    for lev, shift in [(0, -0.04), (2, 0.0)]:
+        spec = SPEC.replace(**{"grid.levels": lev})
+        runs.append(write_run(tmp_path / f"grid-L{lev}", "grid", shift, f"levels={lev}",
+                              spec=spec, extra=lambda t, lev=lev: {
+                                  "jeans_max_level_0": 0.1 + (0.5 if lev == 0 and t > 1.05
+                                                              else 0.0)}))
+    return tmp_path, [read_run(p) for p in runs]
+
+
+def test_table_errors_against_finest_runs(study):
+    _, runs = study
+    rows = {f"{r.solver} {r.label}": r for r in study_table(runs)}
+    assert rows["sph N=40000"].lag_own == 0.0
+    assert rows["sph N=10000"].lag_own == pytest.approx(0.06, abs=1e-6)
+    assert rows["sph N=20000"].lag_other == pytest.approx(0.02, abs=1e-6)
+    assert rows["grid levels=0"].lag_own == pytest.approx(-0.04, abs=1e-6)
+    assert rows["sph N=10000"].cpu_s == pytest.approx(13.0)
+    # rho_crit = 1e-15 is passed at 1.10 + shift, before the 1e-14 event at 1.15 + shift
+    assert rows["sph N=10000"].jeans_broken
+    assert rows["grid levels=0"].jeans_broken and not rows["grid levels=2"].jeans_broken
+
+
+def test_chart_and_job_skipping(study, tmp_path):
+    _, runs = study
+    out = plot_speed_accuracy(study_table(runs), tmp_path / "chart.png")
+    assert out.stat().st_size > 10000
+    job = Job("sph", "N=10000", (), tmp_path / "sph-N10000")
+    assert job_done(job, 1.3) and not job_done(job, 1.4)
+    st = json.loads((job.folder / "status.json").read_text())
+    st["state"] = "interrupted"
+    (job.folder / "status.json").write_text(json.dumps(st))
+    assert not job_done(job, 1.3)
+
+
+def test_plan_jobs(tmp_path):
+    jobs = plan_jobs(["eos.cs=2e4"], [10000, 20000], [0, 1], tmp_path)
+    assert [j.folder.name for j in jobs] == ["sph-N10000", "sph-N20000", "grid-L0", "grid-L1"]
+    assert jobs[0].overrides == ("eos.cs=2e4", "sph.n_particles=10000")
