@@ -117,7 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress lines")
 
     s = sub.add_parser("bench", help="benchmarks (numbers, JSON with --json)")
-    s.add_argument("what", choices=("gravity", "sph", "grid", "poisson"))
+    s.add_argument("what", choices=("gravity", "sph", "grid", "poisson", "run"))
+    s.add_argument("case", nargs="?", metavar="CASE", help="bench run: the case")
+    s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="bench run: override a case key")
+    s.add_argument("--solver", choices=("sph", "grid"), default=None, help="bench run: solver")
+    s.add_argument("--until", type=_positive_float, default=None, metavar="T",
+                   help="bench run: end time in t_ff")
     s.add_argument("--n", type=_positive_int, default=None, help="particles (gravity, sph)")
     s.add_argument("--cells", type=_positive_int, default=None,
                    help="cells per side (grid, poisson)")
@@ -295,9 +301,15 @@ def cmd_bench(args) -> int:
     elif args.what == "grid":
         from grid.bench_hydro import bench_grid
         result = bench_grid(args.cells)
-    else:
+    elif args.what == "poisson":
         from grid.bench_poisson import bench_poisson
         result = bench_poisson(args.cells)
+    else:
+        from .bench_run import bench_run
+        if args.case is None or args.solver is None:
+            raise UserError("bench run needs CASE and --solver")
+        spec = load_case(args.case, args.overrides)
+        result = bench_run(_solver_module(args.solver), spec, args.solver, args.until)
     if args.json:
         print(json.dumps(result, indent=1, default=float))
     else:

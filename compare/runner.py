@@ -120,7 +120,8 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
               file=sys.stderr)
         return EXIT_FAILED
     note = summary["stopped"] or f"wall {summary['wall_s']:.1f} s, {summary['steps']} steps"
-    writer.close("complete", note, cost())
+    writer.close("complete", note, {**cost(), "steps": summary["steps"],
+                                    "updates": summary["updates"]})
     if stream is not None:
         print(f"{solver}: done, t/t_ff = {summary['t_tff']:.4f}, {summary['steps']} steps, "
               f"wall {summary['wall_s']:.1f} s (+ set-up {setup_s:.1f} s)"

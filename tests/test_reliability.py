@@ -186,3 +186,13 @@ def test_signal_writes_checkpoint_and_exits(tmp_path, sig, code):
     t = series(tmp_path / "r")["t_tff"].values
     np.testing.assert_allclose(np.diff(t), 0.05, rtol=1e-9)
     assert t[-1] > t_int / SPEC.time.t_ff_quoted
+
+
+def test_bench_run_reports_cost(tmp_path):
+    from compare.bench_run import bench_run
+
+    r = bench_run(ToyModule(dt=DT), SPEC, "sph", 0.2)
+    assert r["exit_status"] == 0 and r["steps"] == 16 and r["t_tff"] == pytest.approx(0.2)
+    assert r["updates_per_second"] > 0 and r["peak_rss_mb"] > 0 and r["cpu_s"] >= 0
+    for key in ("wall_s", "setup_s", "threads"):
+        assert key in r
