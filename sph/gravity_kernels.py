@@ -1,0 +1,400 @@
+"""Numba kernels for softened self-gravity: tree walk and direct summation.
+
+Conventions as in ``sph.softening``: a source of mass m adds ``-G m F r_vec``
+to the acceleration and ``-G m phi`` to the potential of a target, with
+``r_vec = x_target - x_source``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .softening import (
+    FORM_KERNEL_FIXED,
+    FORM_KERNEL_H,
+    FORM_PLUMMER,
+    KERNEL_SUPPORT,
+    kernel_force_potential_select,
+    pair_force,
+    pair_potential,
+)
+
+
+@njit(cache=True, inline="always")
+def _multipole(dx, dy, dz, soft2, m, qxx, qyy, qzz, qxy, qxz, qyz):
+    """Monopole + quadrupole field of a node at offset ``d = x - com``.
+
+    The expansion of ``phi(|x - y|)`` about the centre of mass to second order
+    is ``m phi0 + 1/2 [f1 tr(I) + f2 d.I.d]`` with ``I`` the second moments (``q..``)
+    and ``f1 = phi'/s``, ``f2 = f1'/s``, ``f3 = f2'/s``.  For ``phi = 1/s`` with
+    ``s^2 = d^2 + soft2`` (Newtonian for ``soft2 = 0``, Plummer otherwise) these
+    are ``-1/s^3, 3/s^5, -15/s^7``, so one code path serves both.
+
+    Returns
+    -------
+    gx, gy, gz, phi
+        ``grad phi`` and ``phi`` (multiply by G for acceleration, by -G for the
+        potential).
+    """
+    s2 = dx * dx + dy * dy + dz * dz + soft2
+    inv_s = s2 ** -0.5  # not np.sqrt: numba vectorises only the power form
+    inv_s2 = inv_s * inv_s
+    f1 = -inv_s * inv_s2
+    f2 = -3.0 * f1 * inv_s2
+    f3 = -5.0 * f2 * inv_s2
+    tr = qxx + qyy + qzz
+    ix = qxx * dx + qxy * dy + qxz * dz
+    iy = qxy * dx + qyy * dy + qyz * dz
+    iz = qxz * dx + qyz * dy + qzz * dz
+    dqd = dx * ix + dy * iy + dz * iz
+    radial = m * f1 + 0.5 * f2 * tr + 0.5 * f3 * dqd
+    gx = radial * dx + f2 * ix
+    gy = radial * dy + f2 * iy
+    gz = radial * dz + f2 * iz
+    phi = m * inv_s + 0.5 * (f1 * tr + f2 * dqd)
+    return gx, gy, gz, phi
+
+
+@njit(cache=True)
+def group_nodes(count, next_node, is_leaf, group_size):
+    """Nodes that form target groups: the topmost nodes with ``count <= group_size``.
+
+    Leaves larger than ``group_size`` (coincident particles) are groups too.
+    The groups cover the sorted slots in increasing order without overlap.
+    """
+    out = np.empty(count.shape[0], dtype=np.int64)
+    n = 0
+    k = 0
+    while k >= 0:
+        if count[k] <= group_size or is_leaf[k]:
+            out[n] = k
+            n += 1
+            k = next_node[k]
+        else:
+            k += 1
+    return out[:n].copy()
+
+
+@njit(cache=True, inline="always")
+def _box_distance2(x, y, z, lo, hi):
+    """Squared distance from a point to an axis-aligned box (0 inside)."""
+    d2 = 0.0
+    for a, v in ((0, x), (1, y), (2, z)):
+        if v < lo[a]:
+            d2 += (lo[a] - v) ** 2
+        elif v > hi[a]:
+            d2 += (v - hi[a]) ** 2
+    return d2
+
+
+@njit(cache=True, inline="always")
+def _box_box_distance2(alo, ahi, blo, bhi, k):
+    """Squared distance between box ``[alo, ahi]`` and the box of node ``k`` in ``blo, bhi``."""
+    d2 = 0.0
+    for a in range(3):
+        gap = max(blo[k, a] - ahi[a], alo[a] - bhi[k, a], 0.0)
+        d2 += gap * gap
+    return d2
+
+
+@njit(cache=True)
+def _interaction_lists(glo, ghi, g_hmax, next_node, is_leaf, com, bmax, r_open, hmax, lo, hi,
+                       form, eps_fixed, mlist, slist, nlist):
+    """Walk the tree once for a target group with bounding box ``[glo, ghi]``.
+
+    A node is accepted as a multipole for the whole group when, with ``d`` the
+    distance from its centre of mass to the group box, ``d >= r_open`` (the
+    opening radius of the node, ``sph.gravity.opening_radius``) and,
+    for the kernel forms, ``d >= bmax + 2 eps`` (``eps = eps_fixed`` or
+    ``max(g_hmax, hmax_node)`` for ``eps = h``).  A rejected leaf goes to the
+    Newtonian list ``nlist`` when its particles' box lies at least ``2 eps``
+    from the group box (kernel forms only; every pair is then unsoftened),
+    otherwise to the softened list ``slist``.
+
+    Returns
+    -------
+    nm, ns, nn : int
+        Entries written to ``mlist``, ``slist``, ``nlist``.
+    """
+    nm = 0
+    ns = 0
+    nn = 0
+    k = 0
+    kernel = form != FORM_PLUMMER
+    while k >= 0:
+        d2 = _box_distance2(com[k, 0], com[k, 1], com[k, 2], glo, ghi)
+        b = bmax[k]
+        accept = d2 >= r_open[k] * r_open[k]
+        reach2 = 0.0
+        if kernel:
+            eps = eps_fixed if form == FORM_KERNEL_FIXED else max(g_hmax, hmax[k])
+            reach2 = (KERNEL_SUPPORT * eps) ** 2
+            if accept:
+                accept = d2 >= (b + KERNEL_SUPPORT * eps) ** 2
+        if accept:
+            mlist[nm] = k
+            nm += 1
+            k = next_node[k]
+        elif is_leaf[k]:
+            if kernel and _box_box_distance2(glo, ghi, lo, hi, k) >= reach2:
+                nlist[nn] = k
+                nn += 1
+            else:
+                slist[ns] = k
+                ns += 1
+            k = next_node[k]
+        else:
+            k += 1
+    return nm, ns, nn
+
+
+@njit(cache=True, inline="always")
+def _sum_multipoles(xi, yi, zi, soft2, cx, cy, cz, m, qxx, qyy, qzz, qxy, qxz, qyz):
+    """Sum of :func:`_multipole` over nodes held in contiguous 1-D arrays."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    phi = 0.0
+    for c in range(cx.shape[0]):
+        gx, gy, gz, p = _multipole(xi - cx[c], yi - cy[c], zi - cz[c], soft2, m[c], qxx[c],
+                                   qyy[c], qzz[c], qxy[c], qxz[c], qyz[c])
+        ax += gx
+        ay += gy
+        az += gz
+        phi += p
+    return ax, ay, az, phi
+
+
+@njit(cache=True, inline="always")
+def _sum_direct(xi, yi, zi, hi_, form, eps_fixed, x, y, z, m, hj, inv_hj):
+    """Softened pair sums (grad phi, phi) over sources in contiguous 1-D arrays.
+
+    One branch-free loop per form so that the loops vectorise.  ``r^2`` is
+    floored at ``(1e-8 eps)^2``: the target's own entry (``r = 0``) then adds
+    no force and the potential ``phi(0)`` to within 1e-16, which the caller
+    subtracts.
+    """
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    phi = 0.0
+    n = x.shape[0]
+    if form == FORM_KERNEL_H:
+        inv_hi = 1.0 / hi_
+        floor2 = (1e-8 * hi_) ** 2
+        for c in range(n):
+            rx = xi - x[c]
+            ry = yi - y[c]
+            rz = zi - z[c]
+            r2 = max(rx * rx + ry * ry + rz * rz, floor2)
+            inv_r = r2 ** -0.5
+            r = r2 * inv_r
+            fi, pi = kernel_force_potential_select(r, inv_r, hi_, inv_hi)
+            fj, pj = kernel_force_potential_select(r, inv_r, hj[c], inv_hj[c])
+            f = 0.5 * m[c] * (fi + fj)
+            ax -= f * rx
+            ay -= f * ry
+            az -= f * rz
+            phi += 0.5 * m[c] * (pi + pj)
+    elif form == FORM_KERNEL_FIXED:
+        inv_e = 1.0 / eps_fixed
+        floor2 = (1e-8 * eps_fixed) ** 2
+        for c in range(n):
+            rx = xi - x[c]
+            ry = yi - y[c]
+            rz = zi - z[c]
+            r2 = max(rx * rx + ry * ry + rz * rz, floor2)
+            inv_r = r2 ** -0.5
+            f, p = kernel_force_potential_select(r2 * inv_r, inv_r, eps_fixed, inv_e)
+            f *= m[c]
+            ax -= f * rx
+            ay -= f * ry
+            az -= f * rz
+            phi += m[c] * p
+    else:
+        e2 = eps_fixed * eps_fixed
+        for c in range(n):
+            rx = xi - x[c]
+            ry = yi - y[c]
+            rz = zi - z[c]
+            inv_s = (rx * rx + ry * ry + rz * rz + e2) ** -0.5
+            p = m[c] * inv_s
+            f = p * inv_s * inv_s
+            ax -= f * rx
+            ay -= f * ry
+            az -= f * rz
+            phi += p
+    return ax, ay, az, phi
+
+
+@njit(cache=True)
+def _gather_leaf_particles(leaves, n_leaves, start, count, src_pos, src_mass, src_h):
+    """Rows x, y, z, m, h, 1/h of the particles of ``leaves[:n_leaves]``, (6, n)."""
+    n = 0
+    for c in range(n_leaves):
+        n += count[leaves[c]]
+    out = np.empty((6, n))
+    w = 0
+    for c in range(n_leaves):
+        k = leaves[c]
+        for jj in range(start[k], start[k] + count[k]):
+            out[0, w] = src_pos[jj, 0]
+            out[1, w] = src_pos[jj, 1]
+            out[2, w] = src_pos[jj, 2]
+            out[3, w] = src_mass[jj]
+            out[4, w] = src_h[jj]
+            out[5, w] = 1.0 / src_h[jj] if src_h[jj] > 0.0 else 0.0
+            w += 1
+    return out
+
+
+@njit(cache=True, inline="always")
+def _sum_newtonian(xi, yi, zi, x, y, z, m):
+    """Unsoftened pair sums (grad phi, phi); every source must be at r > 0."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    phi = 0.0
+    for c in range(x.shape[0]):
+        rx = xi - x[c]
+        ry = yi - y[c]
+        rz = zi - z[c]
+        inv_r = (rx * rx + ry * ry + rz * rz) ** -0.5
+        p = m[c] * inv_r
+        f = p * inv_r * inv_r
+        ax -= f * rx
+        ay -= f * ry
+        az -= f * rz
+        phi += p
+    return ax, ay, az, phi
+
+
+#: fastmath flags without nnan/ninf: the branch-free loops may evaluate 1/r^3 at r = 0
+#: in a discarded lane, which must stay a harmless inf.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mass, src_h,
+                      start, count, next_node, is_leaf, com, node_mass, quad, bmax, r_open,
+                      hmax, lo, hi, form, eps_fixed, G, acc, pot):
+    """Fill ``acc[i]``, ``pot[i]`` for the targets, one tree walk per target group.
+
+    Parameters
+    ----------
+    groups : (n_groups,) int64
+        Unused beyond its length; kept for diagnostics (group node of each group).
+    group_ptr : (n_groups + 1,) int64
+        Group ``g`` holds ``targets[group_ptr[g]:group_ptr[g + 1]]``.
+    targets : (M,) int64
+        Target indices into ``pos``, ``mass``, ``h``.
+    pos, mass, h : (N, 3), (N,), (N,)
+        Target positions, masses (for the self term) and smoothing lengths;
+        each target must also be a source (the tree was built from them).
+    src_pos, src_mass, src_h, start, ... : tree arrays (``sph.tree.Tree``)
+    r_open : (n_nodes,)
+        Opening radius of each node (``sph.gravity.opening_radius``).
+    form, eps_fixed, G : see ``sph.gravity.tree_gravity``
+    acc, pot : (N, 3), (N,)
+        Output, written at the target rows only.
+
+    Notes
+    -----
+    Every source particle of an opened leaf is summed, including the target
+    itself: its force term vanishes (``r_vec = 0``, F finite) and its
+    potential term ``m_i phi(0)`` is subtracted afterwards, which keeps the
+    inner loops branch-free.  ``fastmath`` lets LLVM vectorise them; inputs
+    are finite (checked at the front end).
+    """
+    n_nodes = start.shape[0]
+    soft2 = eps_fixed * eps_fixed if form == FORM_PLUMMER else 0.0
+    for g in prange(groups.shape[0]):
+        a0 = group_ptr[g]
+        a1 = group_ptr[g + 1]
+        glo = np.empty(3)
+        ghi = np.empty(3)
+        g_hmax = 0.0
+        for a in range(3):
+            glo[a] = pos[targets[a0], a]
+            ghi[a] = glo[a]
+        for t in range(a0, a1):
+            i = targets[t]
+            g_hmax = max(g_hmax, h[i])
+            for a in range(3):
+                glo[a] = min(glo[a], pos[i, a])
+                ghi[a] = max(ghi[a], pos[i, a])
+        mlist = np.empty(n_nodes, dtype=np.int64)
+        slist = np.empty(n_nodes, dtype=np.int64)
+        nlist = np.empty(n_nodes, dtype=np.int64)
+        nm, ns, nn = _interaction_lists(glo, ghi, g_hmax, next_node, is_leaf, com, bmax, r_open,
+                                        hmax, lo, hi, form, eps_fixed, mlist, slist, nlist)
+        # copy the sources into contiguous rows so the target loops vectorise
+        mb = np.empty((10, nm))
+        for c in range(nm):
+            k = mlist[c]
+            mb[0, c] = com[k, 0]
+            mb[1, c] = com[k, 1]
+            mb[2, c] = com[k, 2]
+            mb[3, c] = node_mass[k]
+            for q in range(6):
+                mb[4 + q, c] = quad[k, q]
+        sb = _gather_leaf_particles(slist, ns, start, count, src_pos, src_mass, src_h)
+        nb = _gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass, src_h)
+        for t in range(a0, a1):
+            i = targets[t]
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            hi_ = h[i]
+            ax, ay, az, phi = _sum_multipoles(xi, yi, zi, soft2, mb[0], mb[1], mb[2], mb[3],
+                                              mb[4], mb[5], mb[6], mb[7], mb[8], mb[9])
+            bx, by, bz, bphi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, sb[0], sb[1],
+                                           sb[2], sb[3], sb[4], sb[5])
+            ax += bx
+            ay += by
+            az += bz
+            phi += bphi
+            bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, nb[0], nb[1], nb[2], nb[3])
+            ax += bx
+            ay += by
+            az += bz
+            phi += bphi
+            phi -= mass[i] * pair_potential(0.0, hi_, hi_, form, eps_fixed)
+            acc[i, 0] = G * ax
+            acc[i, 1] = G * ay
+            acc[i, 2] = G * az
+            pot[i] = -G * phi
+
+
+@njit(cache=True, parallel=True)
+def direct_sum(targets, pos, mass, h, form, eps_fixed, G, acc, pot):
+    """Brute-force softened acceleration and potential on ``targets`` (O(M N)).
+
+    Same pair forms as :func:`tree_walk`; the target itself is skipped.
+    """
+    n = pos.shape[0]
+    for t in prange(targets.shape[0]):
+        i = targets[t]
+        xi, yi, zi, hi_ = pos[i, 0], pos[i, 1], pos[i, 2], h[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        phi = 0.0
+        for j in range(n):
+            if j == i:
+                continue
+            rx = xi - pos[j, 0]
+            ry = yi - pos[j, 1]
+            rz = zi - pos[j, 2]
+            r = np.sqrt(rx * rx + ry * ry + rz * rz)
+            f = mass[j] * pair_force(r, hi_, h[j], form, eps_fixed)
+            ax -= f * rx
+            ay -= f * ry
+            az -= f * rz
+            phi += mass[j] * pair_potential(r, hi_, h[j], form, eps_fixed)
+        acc[i, 0] = G * ax
+        acc[i, 1] = G * ay
+        acc[i, 2] = G * az
+        pot[i] = -G * phi
+

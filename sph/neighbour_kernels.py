@@ -1,0 +1,138 @@
+"""Numba kernels for neighbour search on the octree of ``sph.tree``.
+
+Targets are grouped (topmost tree nodes with few particles); each group walks
+the tree once, collecting the leaves whose particle bounding box comes closer
+to the group's box than the largest search radius, and each member then tests
+the particles of those leaves.  Two passes (count, then fill) give
+compressed-row (CSR) lists without locks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def _box_box_distance2(alo, ahi, lo, hi, k):
+    """Squared distance between box ``[alo, ahi]`` and the bounding box of node ``k``."""
+    d2 = 0.0
+    for a in range(3):
+        gap = max(lo[k, a] - ahi[a], alo[a] - hi[k, a], 0.0)
+        d2 += gap * gap
+    return d2
+
+
+@njit(cache=True, inline="always")
+def _group_candidates(a0, a1, targets, pos, radius, symmetric, next_node, is_leaf, lo, hi, hmax,
+                      leaves):
+    """Leaves that may hold a neighbour of any target in ``targets[a0:a1]``.
+
+    One walk for the group: a node is skipped when its box is at least
+    ``max(r_group, 2 hmax_node)`` (symmetric) or ``r_group`` (gather) from the
+    group's box, ``r_group`` the largest search radius of the members.
+    Returns the number of leaves written to ``leaves``.
+    """
+    glo = np.empty(3)
+    ghi = np.empty(3)
+    rg = 0.0
+    for a in range(3):
+        glo[a] = pos[targets[a0], a]
+        ghi[a] = glo[a]
+    for t in range(a0, a1):
+        i = targets[t]
+        rg = max(rg, radius[i])
+        for a in range(3):
+            glo[a] = min(glo[a], pos[i, a])
+            ghi[a] = max(ghi[a], pos[i, a])
+    n = 0
+    k = 0
+    while k >= 0:
+        reach = max(rg, 2.0 * hmax[k]) if symmetric else rg
+        if _box_box_distance2(glo, ghi, lo, hi, k) >= reach * reach:
+            k = next_node[k]
+        elif is_leaf[k]:
+            leaves[n] = k
+            n += 1
+            k = next_node[k]
+        else:
+            k += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _scan_candidates(i, pos, radius, symmetric, src_pos, src_h, order, start, count, leaves,
+                     n_leaves, out, offset):
+    """Neighbours of target ``i`` among the candidate leaves; fill ``out`` unless empty."""
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    ri = radius[i]
+    fill = out.shape[0] > 0
+    n = 0
+    for c in range(n_leaves):
+        k = leaves[c]
+        for jj in range(start[k], start[k] + count[k]):
+            rx = xi - src_pos[jj, 0]
+            ry = yi - src_pos[jj, 1]
+            rz = zi - src_pos[jj, 2]
+            lim = max(ri, 2.0 * src_h[jj]) if symmetric else ri
+            if rx * rx + ry * ry + rz * rz < lim * lim:
+                if fill:
+                    out[offset + n] = order[jj]
+                n += 1
+    return n
+
+
+@njit(cache=True, parallel=True)
+def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, src_pos, src_h,
+                            order, start, count, next_node, is_leaf, lo, hi, hmax):
+    """CSR neighbour lists with one tree walk per target group.
+
+    Parameters
+    ----------
+    group_ptr : (G + 1,) int64
+        Group ``g`` holds ``targets[group_ptr[g]:group_ptr[g + 1]]``.
+    targets : (M,) int64
+        Target particle indices, grouped.
+    row_of : (M,) int64
+        Output row of each entry of ``targets`` (its position in ``active``).
+    radius : (N,)
+        Search radius: the gather radius, or ``2 h`` in symmetric mode.
+    symmetric : bool
+        Accept ``|r_ij| < max(radius_i, 2 h_j)`` instead of ``< radius_i``.
+
+    Returns
+    -------
+    row_start, row_count : (M,) int64
+        Row ``r`` is ``nbr[row_start[r]:row_start[r] + row_count[r]]``.
+    nbr : (sum(row_count),) int64
+        Neighbour indices in the particle numbering of ``build_tree``.
+    """
+    m = targets.shape[0]
+    n_nodes = start.shape[0]
+    row_count = np.zeros(m, dtype=np.int64)
+    empty = np.empty(0, dtype=np.int64)
+    n_groups = group_ptr.shape[0] - 1
+    for g in prange(n_groups):
+        leaves = np.empty(n_nodes, dtype=np.int64)
+        nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
+                               next_node, is_leaf, lo, hi, hmax, leaves)
+        for t in range(group_ptr[g], group_ptr[g + 1]):
+            row_count[row_of[t]] = _scan_candidates(targets[t], pos, radius, symmetric, src_pos,
+                                                    src_h, order, start, count, leaves, nl,
+                                                    empty, 0)
+    row_start = np.zeros(m, dtype=np.int64)
+    total = 0
+    for t in range(m):
+        row_start[t] = total
+        total += row_count[t]
+    nbr = np.empty(total, dtype=np.int64)
+    for g in prange(n_groups):
+        leaves = np.empty(n_nodes, dtype=np.int64)
+        nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
+                               next_node, is_leaf, lo, hi, hmax, leaves)
+        for t in range(group_ptr[g], group_ptr[g + 1]):
+            _scan_candidates(targets[t], pos, radius, symmetric, src_pos, src_h, order, start,
+                             count, leaves, nl, nbr, row_start[row_of[t]])
+    return row_start, row_count, nbr

@@ -1,0 +1,365 @@
+"""The SPH solver object: state, the per-substep physics and the driver protocol.
+
+One substep of :class:`SphSolver` for the active particles (all particles
+drifted to the current time):
+
+1. octree of all particles with h enlarged by ``density.SEARCH_FACTOR``
+   (``sph.tree``) and one symmetric search for the active particles
+   (``sph.neighbours``): j with r_ij < 2 SEARCH_FACTOR max(h_i, h_j);
+2. h and rho of the active particles on those candidates (``sph.density``),
+   then P and c_s (EOS); a particle whose h outgrows the search is searched
+   again, and then the force lists are searched anew as well;
+3. the tree's h and node hmax updated to the new h;
+4. pressure, viscosity and grad-h softening forces (``sph.forces``) on the
+   candidates (the kernels test the support themselves);
+5. tree gravity (``sph.gravity``);
+6. requested time steps (``sph.timestep``).
+
+Internally code units with G = 1 (length R, mass M of the cloud,
+``cases.units.CodeUnits``); every quantity the protocol returns is cgs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numba
+import numpy as np
+from numba import njit, prange
+from scipy.spatial import cKDTree
+
+from cases.derived import cloud_mass, critical_density
+from cases.eos import eos_params
+from cases.ic_particles import make_particles
+from cases.spec import CaseSpec
+from cases.units import CodeUnits
+
+from . import diagnostics as diag
+from . import snapshot
+from .density import SEARCH_FACTOR, compute_density, h_factor
+from .forces import eos_arrays, hydro_accelerations
+from .gravity import tree_gravity
+from .integrator import BlockState, BlockStepper
+from .neighbours import gather_neighbours, symmetric_neighbours
+from .softening import FORM_KERNEL_H, form_code
+from .timestep import requested_dt
+from .tree import build_tree
+
+#: Active particles below which a substep runs on one thread.
+PARALLEL_MIN_ACTIVE = 2000
+
+
+@njit(cache=True, parallel=True)
+def _node_hmax(h_sorted, start, count, out):
+    """Largest smoothing length of each node's members (tree arrays)."""
+    for k in prange(start.size):
+        m = 0.0
+        for s in range(start[k], start[k] + count[k]):
+            if h_sorted[s] > m:
+                m = h_sorted[s]
+        out[k] = m
+
+
+def refresh_tree_h(tree, h):
+    """The tree with new smoothing lengths (positions unchanged): h and node hmax."""
+    hs = h[tree.order]
+    hmax = np.empty(tree.start.size)
+    _node_hmax(hs, tree.start, tree.count, hmax)
+    return tree._replace(h=hs, hmax=hmax)
+
+
+def rows_by_particle(csr, active, n):
+    """Re-index CSR rows given per active particle (``sph.neighbours``) by particle index."""
+    s, c, nbr = csr
+    start = np.zeros(n, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    start[active] = s
+    count[active] = c
+    return start, count, nbr
+
+
+def _csr_from_lists(lists, idx, n):
+    """CSR (start, count, nbr) over N rows from per-row index lists of rows ``idx``."""
+    start = np.zeros(n, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    sizes = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    count[idx] = sizes
+    offs = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if sizes.size else sizes
+    start[idx] = offs
+    nbr = (np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+           if sizes.sum() else np.zeros(0, dtype=np.int64))
+    return start, count, nbr
+
+
+def kdtree_gather(pos, radius, active):
+    """CSR of every j with r_ij < radius[i] for i in ``active`` (scipy k-d tree).
+
+    An independent reference for the octree search (used by the tests).
+    """
+    kd = cKDTree(pos)
+    lists = kd.query_ball_point(pos[active], radius[active])
+    return _csr_from_lists(list(lists), active, pos.shape[0])
+
+
+class SphSolver:
+    """Grad-h SPH with tree gravity and block time steps, built from a case spec.
+
+    Parameters
+    ----------
+    spec : CaseSpec
+        The case (``spec.sph`` and ``spec.eos`` are used).
+    max_bins : int, optional
+        Override ``spec.sph.max_bins`` (1 = one global step).
+    limiter : bool
+        Saitoh & Makino (2009) neighbour limiter on/off.
+    particles : cases.ic_particles.Particles, optional
+        Initial particles (cgs); ``make_particles(spec)`` when omitted.
+    dt_max_tff : float
+        Longest top-level step in units of the quoted free-fall time.
+    """
+
+    name = "sph"
+    unit = "particles"
+
+    def __init__(self, spec: CaseSpec, max_bins: int | None = None, limiter: bool = True,
+                 particles=None, dt_max_tff: float = 0.05):
+        self.spec = spec
+        s = spec.sph
+        self.units = CodeUnits(length=spec.cloud.radius, mass=cloud_mass(spec))
+        u = self.units
+        p = make_particles(spec) if particles is None else particles
+        n = p.mass.size
+        self.n = n
+        self.mass = np.ascontiguousarray(p.mass / u.mass)
+        pos = np.ascontiguousarray(p.pos / u.length)
+        vel = np.ascontiguousarray(p.vel / u.velocity)
+        eos = eos_params(spec)
+        self.eos = np.array([eos[0], eos[1] / u.velocity**2, eos[2] / u.density,
+                             eos[3] / u.density])
+        self.h_fact = h_factor(s.n_neigh)
+        self.h_min = s.h_min / u.length
+        self.form = form_code(s.softening, s.epsilon)
+        self.eps_fixed = 0.0 if self.form == FORM_KERNEL_H else float(s.epsilon) / u.length
+        self.theta = s.theta
+        self.av = np.array([s.av_alpha, s.av_beta, s.courant])
+        self.force_factor = s.force_factor
+        self.dt_max = dt_max_tff * spec.time.t_ff_quoted / u.time
+        self.rho_crit = critical_density(cloud_mass(spec), n, s.n_neigh, spec.eos.cs)
+        # per-particle fields (code units)
+        rho_guess = 3.0 * self.mass.sum() / (4.0 * math.pi)
+        self.h = self.h_fact * (self.mass / rho_guess) ** (1.0 / 3.0)
+        self.rho = np.zeros(n)
+        self.omega = np.ones(n)
+        self.zeta = np.zeros(n)
+        self.press = np.zeros(n)
+        self.cs = np.zeros(n)
+        self.pot = np.zeros(n)
+        self.acc_grav = np.zeros((n, 3))
+        self.acc_hydro = np.zeros((n, 3))
+        self.dt_courant = np.zeros(n)
+        self.dt_req = np.zeros(n)
+        self.ids = np.arange(n, dtype=np.int64)
+        self.timing = {"tree_seconds": 0.0, "neighbours_seconds": 0.0, "density_seconds": 0.0,
+                       "forces_seconds": 0.0, "gravity_seconds": 0.0}
+        self.state = BlockState(pos=pos, vel=vel, acc=np.zeros((n, 3)))
+        all_idx = np.arange(n, dtype=np.int64)
+        dt_req, nbrs = self._accelerations(all_idx, vel_pred=vel)
+        self.stepper = BlockStepper(self.state, self._accelerations, dt_req,
+                                    s.max_bins if max_bins is None else max_bins,
+                                    limiter=limiter, nbrs=nbrs)
+        self.steps = 0
+
+    # ---------------------------------------------------------------- physics
+    def _gather(self, tree):
+        """``gather(radius, idx)`` on the octree, rows indexed by particle."""
+        pos = self.state.pos
+        return lambda radius, idx: rows_by_particle(
+            gather_neighbours(tree, pos, radius, idx), idx, self.n)
+
+    def _symmetric(self, tree, active, h):
+        """j with r_ij < 2 max(h_i, h_j (tree)) for the active i, rows indexed by particle."""
+        return rows_by_particle(symmetric_neighbours(tree, self.state.pos, h, active),
+                                active, self.n)
+
+    def _accelerations(self, active, vel_pred=None):
+        """Fill ``state.acc[active]``; return (requested dt (N,), neighbour CSR).
+
+        Substeps with fewer than PARALLEL_MIN_ACTIVE active particles run on one
+        thread: there the start-up of a parallel region (0.1-10 ms per region on
+        a loaded machine, measured) costs more than the loop itself.
+        """
+        threads = numba.get_num_threads()
+        if active.size < PARALLEL_MIN_ACTIVE and threads > 1:
+            numba.set_num_threads(1)
+            try:
+                return self._accelerations_on(active, vel_pred)
+            finally:
+                numba.set_num_threads(threads)
+        return self._accelerations_on(active, vel_pred)
+
+    def _accelerations_on(self, active, vel_pred=None):
+        """:meth:`_accelerations` on the current numba thread count."""
+        st = self.state
+        pos = st.pos
+        vp = st.vel_pred if vel_pred is None else vel_pred
+        t0 = time.perf_counter()
+        # One symmetric search with every h enlarged by SEARCH_FACTOR serves both the
+        # density (gather within 2 SEARCH_FACTOR h_i) and the forces (2 max(h_i, h_j))
+        # as long as no active h grows by more than SEARCH_FACTOR in the update.
+        h_search = SEARCH_FACTOR * np.maximum(self.h, self.h_min)
+        tree = build_tree(pos, self.mass, h_search)
+        t1 = time.perf_counter()
+        cand = self._symmetric(tree, active, h_search)
+        t2 = time.perf_counter()
+        compute_density(pos, self.mass, self.h, active, self.h_fact, self.h_min,
+                        self._gather(tree), self.rho, self.omega, self.zeta, candidates=cand)
+        if self.form != FORM_KERNEL_H:
+            self.zeta[active] = 0.0
+        eos_arrays(self.rho, self.eos, active, self.press, self.cs)
+        t3 = time.perf_counter()
+        grown = self.h[active] > h_search[active] * (1.0 - 1e-12)
+        tree = refresh_tree_h(tree, self.h)
+        nbrs = self._symmetric(tree, active, self.h) if grown.any() else cand
+        t3b = time.perf_counter()
+        hydro_accelerations(pos, vp, self.mass, self.h, self.rho, self.omega, self.zeta,
+                            self.press, self.cs, active, nbrs[0], nbrs[1], nbrs[2], self.av,
+                            1.0, self.acc_hydro, self.dt_courant)
+        t4 = time.perf_counter()
+        tree_gravity(tree, pos, self.mass, self.h, active, G=1.0, theta=self.theta,
+                     form=self.form, eps_fixed=self.eps_fixed, out=(self.acc_grav, self.pot))
+        t5 = time.perf_counter()
+        st.acc[active] = self.acc_hydro[active] + self.acc_grav[active]
+        self.dt_req[active] = requested_dt(self.h[active], st.acc[active],
+                                           self.dt_courant[active], self.force_factor)
+        tm = self.timing
+        tm["tree_seconds"] += t1 - t0
+        tm["neighbours_seconds"] += (t2 - t1) + (t3b - t3)
+        tm["density_seconds"] += t3 - t2
+        tm["forces_seconds"] += t4 - t3b
+        tm["gravity_seconds"] += t5 - t4
+        return self.dt_req, nbrs
+
+    # --------------------------------------------------------------- protocol
+    @property
+    def t(self) -> float:
+        """Current time [s]."""
+        return self.state.t * self.units.time
+
+    @property
+    def rho_max(self) -> float:
+        """Largest particle density [g/cm^3]."""
+        return float(self.rho.max() * self.units.density)
+
+    def resolution(self) -> str:
+        """'N=<particles>'."""
+        return f"N={self.n}"
+
+    def series_attrs(self) -> dict[str, Any]:
+        """rho_crit (eq. 7), N, the softening choice and h_min (cgs)."""
+        s = self.spec.sph
+        return {"rho_crit": self.rho_crit, "n_particles": self.n, "softening": s.softening,
+                "epsilon": s.epsilon if s.epsilon == "h" else float(s.epsilon),
+                "h_min": s.h_min}
+
+    def reorder(self) -> None:
+        """Permute every per-particle array into Morton (tree) order.
+
+        Neighbours in space become neighbours in memory, which makes the
+        neighbour loops several times faster; ``ids`` keeps the original index.
+        Valid only at a synchronisation point (all particles at the same time).
+        """
+        order = build_tree(self.state.pos, self.mass, self.h).order
+        inv = np.empty_like(order)
+        inv[order] = np.arange(order.size, dtype=np.int64)
+        for name in ("mass", "h", "rho", "omega", "zeta", "press", "cs", "pot", "acc_grav",
+                     "acc_hydro", "dt_courant", "dt_req", "ids"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        st = self.state
+        for name in ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end"):
+            setattr(st, name, np.ascontiguousarray(getattr(st, name)[order]))
+        stp = self.stepper
+        stp.dt_req = np.ascontiguousarray(stp.dt_req[order])
+        if stp.nbrs is not None:
+            start, count, nbr = stp.nbrs
+            stp.nbrs = (start[order], count[order], inv[nbr])
+
+    def step(self, t_stop: float) -> int:
+        """One top-level block step, never past ``t_stop`` [s]; returns particle updates."""
+        remaining = t_stop / self.units.time - self.state.t
+        if remaining <= 0.0:
+            return 0
+        self.reorder()
+        updates = self.stepper.top_step(min(self.dt_max, remaining))
+        if remaining <= self.stepper.last_dt_top * (1.0 + 1e-12):
+            self.state.t = t_stop / self.units.time  # land exactly on t_stop
+        self.steps += 1
+        return updates
+
+    def diagnostics(self) -> dict[str, float]:
+        """Series values (cgs) plus momentum, h range, mass above rho_crit, bins."""
+        return diag.solver_diagnostics(self)
+
+    def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
+        """GADGET/SWIFT-layout HDF5 snapshot (cgs) of the current state."""
+        snapshot.write_snapshot(self, path, attrs)
+
+    SOLVER_FIELDS = ("mass", "h", "rho", "omega", "zeta", "press", "cs", "pot", "acc_grav",
+                     "acc_hydro", "dt_courant", "dt_req", "ids")
+    STATE_FIELDS = ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end")
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        """Every array and counter of the solver, the block state and the stepper (code
+        units), so that a restored run continues bit for bit as the uninterrupted one."""
+        st, stp = self.state, self.stepper
+        out: dict[str, Any] = {f"solver_{k}": getattr(self, k).copy() for k in self.SOLVER_FIELDS}
+        out.update({f"state_{k}": getattr(st, k).copy() for k in self.STATE_FIELDS})
+        out["state_t"] = float(st.t)
+        out["stepper_dt_req"] = stp.dt_req.copy()
+        if stp.nbrs is not None:
+            for k, arr in zip(("start", "count", "nbr"), stp.nbrs):
+                out[f"stepper_nbrs_{k}"] = np.asarray(arr).copy()
+        out["stepper_substeps"] = int(stp.substeps)
+        out["stepper_updates"] = int(stp.updates)
+        out["stepper_last_dt_top"] = float(stp.last_dt_top)
+        out["steps"] = int(self.steps)
+        return out
+
+    def restore_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`checkpoint_state` (no force is recomputed)."""
+        st, stp = self.state, self.stepper
+        for k in self.SOLVER_FIELDS:
+            setattr(self, k, np.ascontiguousarray(state[f"solver_{k}"]))
+        for k in self.STATE_FIELDS:
+            setattr(st, k, np.ascontiguousarray(state[f"state_{k}"]))
+        st.t = float(state["state_t"])
+        stp.dt_req = np.ascontiguousarray(state["stepper_dt_req"])
+        if "stepper_nbrs_start" in state:
+            stp.nbrs = tuple(np.ascontiguousarray(state[f"stepper_nbrs_{k}"])
+                             for k in ("start", "count", "nbr"))
+        stp.substeps = int(state["stepper_substeps"])
+        stp.updates = int(state["stepper_updates"])
+        stp.last_dt_top = float(state["stepper_last_dt_top"])
+        self.steps = int(state["steps"])
+        self.n = self.mass.size
+
+    def rho_crit_report(self) -> str:
+        """Where the densest particle is [cm] and the mass fraction above rho_crit."""
+        u = self.units
+        i = int(np.argmax(self.rho))
+        x, y, z = self.state.pos[i] * u.length
+        rc = self.rho_crit / u.density
+        frac = float(self.mass[self.rho > rc].sum() / self.mass.sum())
+        return (f"densest particle at (x, y, z) = ({x:.3e}, {y:.3e}, {z:.3e}) cm, "
+                f"mass fraction above rho_crit {frac:.3e}")
+
+    def progress(self) -> dict[str, Any]:
+        """Bins in use and the number of substeps."""
+        return {"bins": int(np.unique(self.state.bins).size),
+                "substeps": self.stepper.substeps}
+
+
+def build_solver(spec: CaseSpec, **options: Any) -> SphSolver:
+    """The SPH solver of a case (driver protocol); ``options`` go to :class:`SphSolver`."""
+    return SphSolver(spec, **options)

@@ -1,0 +1,113 @@
+"""HDF5 snapshots in the GADGET/SWIFT layout (all quantities cgs).
+
+Layout (Springel 2005; SWIFT's snapshot format)::
+
+    Header   attrs NumPart_ThisFile, NumPart_Total, NumPart_Total_HighWord,
+             MassTable, Time, Redshift, BoxSize, NumFilesPerSnapshot,
+             Flag_* (0), UnitLength_in_cm / UnitMass_in_g /
+             UnitVelocity_in_cm_per_s (1: cgs), the solver's code units
+             (code_unit_*), the run attributes, Case and Spec (JSON)
+    Units    attrs Unit length/mass/time/current/temperature in cgs (all 1 except
+             the cgs base), so that every dataset is in cgs
+    PartType0/Coordinates (N, 3) cm, Velocities (N, 3) cm/s, Masses (N,) g,
+             SmoothingLength (N,) cm, Density (N,) g/cm^3, ParticleIDs (N,) uint64,
+             TimeBin (N,) int8, AboveRhoCrit (N,) bool
+
+Each dataset carries a ``units`` attribute with its cgs unit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+DATASET_UNITS = {
+    "Coordinates": "cm",
+    "Velocities": "cm/s",
+    "Masses": "g",
+    "SmoothingLength": "cm",
+    "Density": "g/cm^3",
+    "ParticleIDs": "1",
+    "TimeBin": "1",
+    "AboveRhoCrit": "1",
+}
+
+
+def _attr_value(v: Any) -> Any:
+    """An HDF5-storable version of a run attribute."""
+    if isinstance(v, (str, int, float, bool, np.integer, np.floating)):
+        return v
+    return json.dumps(v, default=str)
+
+
+def write_snapshot(solver, path, attrs: dict[str, Any]) -> None:
+    """Write the state of ``solver`` (an SphSolver) to ``path`` (atomic rename)."""
+    path = Path(path)
+    u = solver.units
+    st = solver.state
+    n = solver.n
+    rho = solver.rho * u.density
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        hd = f.create_group("Header")
+        counts = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
+        hd.attrs["NumPart_ThisFile"] = counts
+        hd.attrs["NumPart_Total"] = counts
+        hd.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint64)
+        hd.attrs["MassTable"] = np.zeros(6)
+        hd.attrs["Time"] = float(solver.t)
+        hd.attrs["Redshift"] = 0.0
+        hd.attrs["BoxSize"] = float(2.0 * np.abs(st.pos).max() * u.length)
+        hd.attrs["NumFilesPerSnapshot"] = 1
+        for flag in ("Flag_Sfr", "Flag_Cooling", "Flag_Feedback", "Flag_StellarAge",
+                     "Flag_Metals", "Flag_DoublePrecision"):
+            hd.attrs[flag] = 1 if flag == "Flag_DoublePrecision" else 0
+        hd.attrs["Case"] = solver.spec.name
+        hd.attrs["Spec"] = json.dumps(solver.spec.to_dict(), default=str)
+        hd.attrs["Solver"] = "sph"
+        hd.attrs["RhoCrit"] = float(solver.rho_crit)
+        # GADGET-style unit attributes: the datasets are cgs
+        hd.attrs["UnitLength_in_cm"] = 1.0
+        hd.attrs["UnitMass_in_g"] = 1.0
+        hd.attrs["UnitVelocity_in_cm_per_s"] = 1.0
+        for k, v in u.as_dict().items():
+            hd.attrs["code_" + k] = v
+        for k, v in attrs.items():
+            hd.attrs[k] = _attr_value(v)
+        un = f.create_group("Units")
+        un.attrs["Unit length in cgs (U_L)"] = 1.0
+        un.attrs["Unit mass in cgs (U_M)"] = 1.0
+        un.attrs["Unit time in cgs (U_t)"] = 1.0
+        un.attrs["Unit current in cgs (U_I)"] = 1.0
+        un.attrs["Unit temperature in cgs (U_T)"] = 1.0
+        g = f.create_group("PartType0")
+        data = {
+            "Coordinates": st.pos * u.length,
+            "Velocities": st.vel * u.velocity,
+            "Masses": solver.mass * u.mass,
+            "SmoothingLength": solver.h * u.length,
+            "Density": rho,
+            "ParticleIDs": (solver.ids + 1).astype(np.uint64),
+            "TimeBin": st.bins.astype(np.int8),
+            "AboveRhoCrit": rho > solver.rho_crit,
+        }
+        for name, arr in data.items():
+            ds = g.create_dataset(name, data=arr)
+            ds.attrs["units"] = DATASET_UNITS[name]
+    os.replace(tmp, path)
+
+
+def read_snapshot(path) -> dict[str, Any]:
+    """Read a snapshot back: ``{"header": {...}, "<Dataset>": array, ...}``."""
+    out: dict[str, Any] = {}
+    with h5py.File(path, "r") as f:
+        out["header"] = dict(f["Header"].attrs)
+        out["units"] = dict(f["Units"].attrs)
+        for name, ds in f["PartType0"].items():
+            out[name] = ds[()]
+    return out

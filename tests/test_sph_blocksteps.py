@@ -1,0 +1,65 @@
+"""Block time steps against one global step on the pressure-free collapse (test 4).
+
+The same rho_cen(t) within 1% at every comparison time up to rho_cen ~ 100 rho0.
+"""
+
+import numpy as np
+from test_sph_collapse import run_collapse_solver
+
+from sph import timestep as ts
+
+N = 2000
+TOLERANCE = 0.01
+
+
+def test_block_steps_match_global_step():
+    block, up_block = run_collapse_solver(N)
+    shared, up_shared = run_collapse_solver(N, max_bins=1)
+    for (f, _, rb), (_, _, rs) in zip(block, shared):
+        assert abs(rb / rs - 1.0) < TOLERANCE, f"t = {f} t_ff: {rb:.4g} vs {rs:.4g}"
+    assert up_block > 0 and up_shared > 0
+
+
+def _chain_csr(n):
+    """Neighbour lists of a 1-D chain: i's neighbours are i-1, i, i+1."""
+    start = np.zeros(n, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    nbr = []
+    for i in range(n):
+        start[i] = len(nbr)
+        row = [j for j in (i - 1, i, i + 1) if 0 <= j < n]
+        nbr += row
+        count[i] = len(row)
+    return start, count, np.array(nbr, dtype=np.int64)
+
+
+def test_bins_for_is_the_smallest_power_of_two_not_above_the_request():
+    dt_top = 1.0
+    req = np.array([1.0, 0.6, 0.5, 0.26, 1e-9, 2.0])
+    b = ts.bins_for(req, dt_top, 10)
+    assert list(b) == [0, 1, 1, 2, 9, 0]
+    assert np.all(dt_top / 2.0 ** b[:4] <= req[:4])
+
+
+def test_limiter_and_wake_up_keep_neighbour_ratio_at_most_four():
+    n, nb = 9, 12
+    start, count, nbr = _chain_csr(n)
+    bins = np.zeros(n, dtype=np.int64)
+    t_start = np.zeros(n, dtype=np.int64)
+    t_end = np.full(n, 1 << (nb - 1), dtype=np.int64)
+    # particle 4 finishes a short step at tick 'now' and asks for bin 8
+    now = 1 << (nb - 1 - 8)
+    active = np.array([4], dtype=np.int64)
+    bins[4] = 8
+    t_end[4] = now
+    b_new = bins.copy()
+    ts.limit_active_bins(active, b_new, bins, bins.copy(), now, nb, start, count, nbr)
+    assert b_new[4] >= 8
+    bins[4] = b_new[4]
+    t_end[4] = now + (1 << (nb - 1 - bins[4]))
+    wake = np.full(n, -1, dtype=np.int64)
+    woken = ts.wake_neighbours(active, bins, now, nb, start, count, nbr, t_start, t_end, wake)
+    assert sorted(woken) == [3, 5]
+    for j in (3, 5):
+        assert bins[j] >= bins[4] - ts.LIMITER_BINS
+        assert t_end[j] > now and t_end[j] % (1 << (nb - 1 - bins[j])) == 0

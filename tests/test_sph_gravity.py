@@ -1,0 +1,125 @@
+"""Tree gravity (sph.gravity) against direct summation and the analytic uniform sphere."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from sph.gravity import DEFAULT_THETA, direct_gravity, tree_gravity
+from sph.softening import FORM_KERNEL_FIXED, FORM_KERNEL_H, FORM_PLUMMER
+from sph.tree import build_tree
+
+N = 20000
+N_CHECK = 2000  # direct-summation targets (subsample)
+
+
+def _h_from_neighbours(pos, n_neigh=50):
+    """h = half the distance to the n_neigh-th neighbour (about N_neigh inside 2h)."""
+    d, _ = cKDTree(pos).query(pos, k=n_neigh)
+    return 0.5 * d[:, -1]
+
+
+def uniform_sphere(n, seed):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1.0, 1.0, (2 * n, 3))
+    return pts[np.sum(pts**2, axis=1) < 1.0][:n]
+
+
+def r2_sphere(n, seed):
+    """rho ~ r^-2 inside r = 1: M(<r) ~ r, so r is uniform in [0, 1)."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1)[:, None] * rng.uniform(0.0, 1.0, n)[:, None]
+
+
+def _rms_and_p99(a, ref, rows):
+    err = np.linalg.norm(a[rows] - ref[rows], axis=1) / np.linalg.norm(ref[rows], axis=1)
+    return np.sqrt(np.mean(err**2)), np.percentile(err, 99)
+
+
+@pytest.fixture(scope="module", params=["uniform", "r^-2"])
+def sphere(request):
+    pos = uniform_sphere(N, 5) if request.param == "uniform" else r2_sphere(N, 6)
+    mass = np.full(N, 1.0 / N)
+    h = _h_from_neighbours(pos)
+    return request.param, pos, mass, h
+
+
+@pytest.mark.parametrize("form", [FORM_KERNEL_H, FORM_KERNEL_FIXED, FORM_PLUMMER])
+def test_tree_matches_direct_summation(sphere, form):
+    name, pos, mass, h = sphere
+    # a fixed eps of the dense regions' h (as the paper's fixed-eps runs, eps < h);
+    # with eps ~ median(h) the softened central forces of the r^-2 sphere nearly
+    # cancel and relative errors there measure only that cancellation
+    eps = float(np.percentile(h, 10))
+    tree = build_tree(pos, mass, h)
+    acc, pot = tree_gravity(tree, pos, mass, h, G=1.0, form=form, eps_fixed=eps)
+    rows = np.arange(0, N, N // N_CHECK)
+    acc_d, pot_d = direct_gravity(pos, mass, h, rows, G=1.0, form=form, eps_fixed=eps)
+    rms, p99 = _rms_and_p99(acc, acc_d, rows)
+    assert rms <= 1e-3, f"{name}: RMS force error {rms:.2e} at theta = {DEFAULT_THETA}"
+    assert p99 <= 5e-3
+    np.testing.assert_allclose(pot[rows], pot_d[rows], rtol=1e-3)
+
+
+def test_uniform_sphere_potential_is_analytic():
+    """-G M (3 R^2 - r^2) / (2 R^3) inside a uniform (lattice) sphere, 1 % where R - r > 2h."""
+    n_side = 34
+    ax = (np.arange(n_side) + 0.5) / n_side * 2.0 - 1.0
+    grid = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
+    pos = grid[np.sum(grid**2, axis=1) < 1.0]
+    n = pos.shape[0]
+    assert n > 19000
+    r_sphere = (n / (n_side**3 / 8.0) * 3.0 / (4.0 * np.pi)) ** (1.0 / 3.0)  # equal-volume radius
+    mass = np.full(n, 1.0 / n)
+    h = _h_from_neighbours(pos)
+    tree = build_tree(pos, mass, h)
+    _, pot = tree_gravity(tree, pos, mass, h, G=1.0)
+    r = np.linalg.norm(pos, axis=1)
+    inner = r_sphere - r > 2.0 * h
+    analytic = -(3.0 * r_sphere**2 - r**2) / (2.0 * r_sphere**3)
+    np.testing.assert_allclose(pot[inner], analytic[inner], rtol=1e-2)
+
+
+def test_active_subset_equals_full_and_leaves_other_rows():
+    pos = r2_sphere(6000, 7)
+    mass = np.full(6000, 1.0 / 6000)
+    h = _h_from_neighbours(pos)
+    tree = build_tree(pos, mass, h)
+    acc_full, pot_full = tree_gravity(tree, pos, mass, h, G=2.0)
+    rng = np.random.default_rng(8)
+    active = np.sort(rng.choice(6000, 700, replace=False))
+    acc = np.full((6000, 3), 7.0)
+    pot = np.full(6000, 7.0)
+    tree_gravity(tree, pos, mass, h, active, G=2.0, out=(acc, pot))
+    rest = np.setdiff1d(np.arange(6000), active)
+    assert np.all(acc[rest] == 7.0) and np.all(pot[rest] == 7.0)
+    rms, _ = _rms_and_p99(acc, acc_full, active)
+    assert rms < 1e-3
+    np.testing.assert_allclose(pot[active], pot_full[active], rtol=3e-4)
+
+
+def test_direct_sum_conserves_momentum_and_is_newtonian_far_away():
+    rng = np.random.default_rng(9)
+    pos = rng.normal(size=(300, 3))
+    mass = rng.uniform(1.0, 2.0, 300)
+    h = rng.uniform(0.05, 0.5, 300)
+    acc, _ = direct_gravity(pos, mass, h, G=1.0, form=FORM_KERNEL_H)
+    total = (mass[:, None] * acc).sum(0)
+    assert np.linalg.norm(total) < 1e-12 * (mass[:, None] * np.abs(acc)).sum()
+    # two particles beyond 2 max(h): exactly Newtonian
+    p2 = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    a2, pot2 = direct_gravity(p2, np.array([1.0, 2.0]), np.array([1.0, 1.4]), G=1.0)
+    assert a2[0, 0] == pytest.approx(2.0 / 9.0, rel=1e-14)
+    assert pot2[1] == pytest.approx(-1.0 / 3.0, rel=1e-14)
+
+
+def test_rejects_bad_options():
+    pos = uniform_sphere(100, 1)
+    mass = np.ones(100)
+    tree = build_tree(pos, mass, np.full(100, 0.1))
+    with pytest.raises(ValueError):
+        tree_gravity(tree, pos, mass, np.full(100, 0.1), G=1.0, form=FORM_PLUMMER)
+    with pytest.raises(ValueError):
+        tree_gravity(tree, pos, mass, np.full(100, 0.1), G=1.0, theta=0.0)
+    with pytest.raises(ValueError):
+        tree_gravity(tree, pos, mass, np.full(100, 0.1), G=1.0, form=7, eps_fixed=1.0)
