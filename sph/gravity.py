@@ -14,15 +14,17 @@ to the group's bounding box, the node acts as a monopole + quadrupole when
 
 Otherwise the node is opened; members of opened leaves interact through the
 softened pair force of the chosen form (``sph.softening``), or the plain
-Newtonian one when the leaf lies outside the group's softening region.  For
+Newtonian one when the leaf (or, for chunks of 8 targets, the particle) lies
+outside the softening region of every target concerned.  For
 Plummer softening the multipole is the expansion of the softened potential
 ``1/sqrt(d^2 + eps^2)``.
 
 Accuracy (RMS relative force error against direct summation, N = 2e4,
 eps = h, ``tests/test_sph_gravity.py``): at the default ``theta = 0.5``,
-4.8e-4 on a uniform sphere and 1.8e-4 on an r^-2 sphere; the error scales
-about as ``theta^3`` (uniform sphere: 2.2e-4 at 0.4, 9.3e-4 at 0.6).
-``sph.bench_gravity`` reports it for the bb93 state.
+4.5e-4 on a uniform sphere and 1.4e-4 on an r^-2 sphere (99th percentile
+1.2e-3 and 3.7e-4); the error scales about as ``theta^3`` (uniform sphere:
+2.1e-4 at 0.4, 8.9e-4 at 0.6).  bb93 initial state, N = 8e4: 4.1e-4
+(``sph.bench_gravity``).
 """
 
 from __future__ import annotations

@@ -270,6 +270,62 @@ def _sum_newtonian(xi, yi, zi, x, y, z, m):
     return ax, ay, az, phi
 
 
+#: Targets per chunk for the second softened/Newtonian split inside a group.
+CHUNK = 8
+
+
+@njit(cache=True)
+def _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed):
+    """Split the group's softened candidates ``sb`` (6, n) for targets ``c0:c1``.
+
+    A candidate j goes to the Newtonian rows when its distance to the chunk's
+    bounding box is at least ``2 max(h_max,chunk, h_j)`` (eps = h) or
+    ``2 eps_fixed``: then every pair with a chunk member is unsoftened.  For
+    Plummer softening nothing is Newtonian.
+
+    Returns
+    -------
+    soft : (6, n_s), newtonian : (4, n_n)
+        Rows x, y, z, m, h, 1/h and x, y, z, m.
+    """
+    n = sb.shape[1]
+    if form == FORM_PLUMMER:
+        return sb, np.empty((4, 0))
+    lo = np.empty(3)
+    hi = np.empty(3)
+    hc = 0.0
+    for a in range(3):
+        lo[a] = pos[targets[c0], a]
+        hi[a] = lo[a]
+    for t in range(c0, c1):
+        i = targets[t]
+        hc = max(hc, h[i])
+        for a in range(3):
+            lo[a] = min(lo[a], pos[i, a])
+            hi[a] = max(hi[a], pos[i, a])
+    newt = np.empty(n, dtype=np.bool_)
+    n_newt = 0
+    for c in range(n):
+        d2 = _box_distance2(sb[0, c], sb[1, c], sb[2, c], lo, hi)
+        eps = eps_fixed if form == FORM_KERNEL_FIXED else max(hc, sb[4, c])
+        newt[c] = d2 >= (KERNEL_SUPPORT * eps) ** 2
+        n_newt += newt[c]
+    soft = np.empty((6, n - n_newt))
+    newtonian = np.empty((4, n_newt))
+    ws = 0
+    wn = 0
+    for c in range(n):
+        if newt[c]:
+            for r in range(4):
+                newtonian[r, wn] = sb[r, c]
+            wn += 1
+        else:
+            for r in range(6):
+                soft[r, ws] = sb[r, c]
+            ws += 1
+    return soft, newtonian
+
+
 #: fastmath flags without nnan/ninf: the branch-free loops may evaluate 1/r^3 at r = 0
 #: in a discarded lane, which must stay a harmless inf.
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -341,30 +397,40 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
                 mb[4 + q, c] = quad[k, q]
         sb = _gather_leaf_particles(slist, ns, start, count, src_pos, src_mass, src_h)
         nb = _gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass, src_h)
-        for t in range(a0, a1):
-            i = targets[t]
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            zi = pos[i, 2]
-            hi_ = h[i]
-            ax, ay, az, phi = _sum_multipoles(xi, yi, zi, soft2, mb[0], mb[1], mb[2], mb[3],
-                                              mb[4], mb[5], mb[6], mb[7], mb[8], mb[9])
-            bx, by, bz, bphi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, sb[0], sb[1],
-                                           sb[2], sb[3], sb[4], sb[5])
-            ax += bx
-            ay += by
-            az += bz
-            phi += bphi
-            bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, nb[0], nb[1], nb[2], nb[3])
-            ax += bx
-            ay += by
-            az += bz
-            phi += bphi
-            phi -= mass[i] * pair_potential(0.0, hi_, hi_, form, eps_fixed)
-            acc[i, 0] = G * ax
-            acc[i, 1] = G * ay
-            acc[i, 2] = G * az
-            pot[i] = -G * phi
+        # the group's softened candidates are split again for chunks of targets:
+        # particles outside every chunk member's softening region go Newtonian
+        for c0 in range(a0, a1, CHUNK):
+            c1 = min(c0 + CHUNK, a1)
+            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed)
+            for t in range(c0, c1):
+                i = targets[t]
+                xi = pos[i, 0]
+                yi = pos[i, 1]
+                zi = pos[i, 2]
+                hi_ = h[i]
+                ax, ay, az, phi = _sum_multipoles(xi, yi, zi, soft2, mb[0], mb[1], mb[2], mb[3],
+                                                  mb[4], mb[5], mb[6], mb[7], mb[8], mb[9])
+                bx, by, bz, bphi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, cs[0], cs[1],
+                                               cs[2], cs[3], cs[4], cs[5])
+                ax += bx
+                ay += by
+                az += bz
+                phi += bphi
+                bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, nb[0], nb[1], nb[2], nb[3])
+                ax += bx
+                ay += by
+                az += bz
+                phi += bphi
+                bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, cn[0], cn[1], cn[2], cn[3])
+                ax += bx
+                ay += by
+                az += bz
+                phi += bphi
+                phi -= mass[i] * pair_potential(0.0, hi_, hi_, form, eps_fixed)
+                acc[i, 0] = G * ax
+                acc[i, 1] = G * ay
+                acc[i, 2] = G * az
+                pot[i] = -G * phi
 
 
 @njit(cache=True, parallel=True)
