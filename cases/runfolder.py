@@ -282,15 +282,17 @@ class RunWriter:
                 **(extra or {})}
         atomic_write_bytes(self.path / "status.json", json.dumps(data, indent=1).encode())
 
-    def append(self, row: dict[str, float]) -> None:
-        """Add one series row (every required variable, cgs) and rewrite series.nc."""
+    def append(self, row: dict[str, float], flush: bool = True) -> None:
+        """Add one series row (every required variable, cgs) and rewrite series.nc
+        (unless ``flush`` is false: then at the next flush or at :meth:`close`)."""
         missing = [k for k in SERIES_VARIABLES if k not in row]
         if missing:
             raise ValueError(f"series row lacks {missing}")
         if self.rows and row["t"] <= self.rows[-1]["t"]:
             raise ValueError("series times must increase")
         self.rows.append({k: float(v) for k, v in row.items()})
-        self.flush()
+        if flush:
+            self.flush()
 
     def dataset(self):
         """The series so far as an xarray Dataset."""
@@ -324,6 +326,8 @@ class RunWriter:
               extra: dict[str, Any] | None = None) -> None:
         """Final status (with ``extra`` numbers such as cpu_s, peak_rss_mb) and close the log."""
         t = self.rows[-1]["t"] if self.rows else 0.0
+        if self.rows:
+            self.flush()
         self.set_status(state, t, message, extra)
         self.log(f"run {state}{': ' + message if message else ''}")
         self._log.close()

@@ -75,6 +75,8 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
     sim, writer, driver = _open_run(module, spec, solver, Path(out), force, resume, options)
     setup_s = time.perf_counter() - t0
     writer.log(f"set-up (initial conditions, compilation) {setup_s:.1f} s")
+    if hasattr(sim, "attach_log"):
+        sim.attach_log(writer.log)
     if stream is not None:
         print(f"{solver}: case {spec.name}, {sim.resolution()}, "
               f"{'resuming at t/t_ff = %.4f, ' % (sim.t / spec.time.t_ff_quoted) if driver else ''}"

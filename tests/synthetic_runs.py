@@ -29,7 +29,7 @@ def write_run(path, solver, shift=0.0, resolution="x", t_end=1.3, snapshots=(), 
             row.update(extra(t))
         if solver == "sph":
             row["mass_above_rho_crit"] = 2e33 * (0.01 if rho_curve(t, shift) >= 1e-15 else 0.0)
-        w.append(row)
+        w.append(row, flush=False)
     for i, t in enumerate(snapshots):
         write_snapshot(w.snapshot_path(i), solver, t)
     w.close(extra={"cpu_s": 10.0 * t_end, "peak_rss_mb": 100.0})

@@ -1,0 +1,229 @@
+"""Ghost zones: physical boundaries, prolongation from a parent, restriction to a parent.
+
+Arrays are cell-shaped with ``ng`` ghost layers on every side; along an axis the active
+cells are ``ng .. ng + n - 1``.  A field is *staggered* along an axis when it lives on
+the lower faces of the cells (v_x along x); face ``ng`` is then the lower boundary face
+and ``ng + n`` the upper one, and both belong to the boundary condition.
+
+Physical boundary kinds (per axis side):
+
+- ``outflow``: zero gradient; a face-normal velocity is clamped so nothing flows in;
+- ``reflect``: mirror symmetry (the equatorial plane of ``mirror_z``), normal velocity odd;
+- ``periodic``: wrap around; face ``ng + n`` equals face ``ng``.
+
+Prolongation (child ghosts from the parent) is monotone: limited linear (van Leer slope)
+in the directions where the field is cell-centred, linear between the two parent faces
+in the staggered direction (child faces on parent faces take the parent value exactly).
+Restriction replaces parent cells under a child by the child's volume average (mass) and
+parent faces inside the child by the average face momentum (momentum).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .transport_kernels import van_leer_slope
+
+BOUNDARY_KINDS = ("outflow", "reflect", "periodic")
+
+
+KIND_CODES = {kind: code for code, kind in enumerate(BOUNDARY_KINDS)}
+
+
+def fill_physical(arr: np.ndarray, axis: int, ng: int, side: str, kind: str,
+                  staggered: bool) -> None:
+    """Fill the ghosts of one side ('lower' | 'upper') of ``axis`` in place."""
+    if kind not in KIND_CODES:
+        raise ValueError(f"unknown boundary kind {kind!r}; one of {BOUNDARY_KINDS}")
+    a = np.moveaxis(arr, axis, 0)  # a view: the kernel writes into arr
+    _fill_side(a, ng, side == "lower", KIND_CODES[kind], staggered)
+
+
+@njit(cache=True, error_model="numpy")
+def _fill_side(a, ng, lower, kind, staggered):
+    """Ghosts along the first axis of ``a`` (codes: 0 outflow, 1 reflect, 2 periodic)."""
+    n = a.shape[0] - 2 * ng
+    for j in range(a.shape[1]):
+        for k in range(a.shape[2]):
+            if kind == 2:
+                if lower:
+                    for m in range(ng):
+                        a[m, j, k] = a[n + m, j, k]
+                else:
+                    for m in range(ng):
+                        a[ng + n + m, j, k] = a[ng + m, j, k]
+            elif kind == 0:
+                if lower:
+                    if staggered:
+                        a[ng, j, k] = min(a[ng + 1, j, k], 0.0)
+                    for m in range(ng):
+                        a[m, j, k] = a[ng, j, k]
+                else:
+                    top = ng + n
+                    if staggered:
+                        a[top, j, k] = max(a[top - 1, j, k], 0.0)
+                        for m in range(top + 1, 2 * ng + n):
+                            a[m, j, k] = a[top, j, k]
+                    else:
+                        for m in range(top, 2 * ng + n):
+                            a[m, j, k] = a[top - 1, j, k]
+            else:
+                if lower:
+                    if staggered:
+                        a[ng, j, k] = 0.0
+                        for m in range(1, ng + 1):
+                            a[ng - m, j, k] = -a[ng + m, j, k]
+                    else:
+                        for m in range(ng):
+                            a[ng - 1 - m, j, k] = a[ng + m, j, k]
+                else:
+                    top = ng + n
+                    if staggered:
+                        a[top, j, k] = 0.0
+                        for m in range(1, ng):
+                            a[top + m, j, k] = -a[top - m, j, k]
+                    else:
+                        for m in range(ng):
+                            a[top + m, j, k] = a[top - 1 - m, j, k]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _parent_value(parent, ii, jj, kk, ox, oy, oz):
+    """parent[ii, jj, kk] plus the limited slopes times the offsets (ox, oy, oz) [cells]."""
+    q = parent[ii, jj, kk]
+    v = q
+    if ox != 0.0:
+        v += ox * van_leer_slope(parent[ii - 1, jj, kk], q, parent[ii + 1, jj, kk])
+    if oy != 0.0:
+        v += oy * van_leer_slope(parent[ii, jj - 1, kk], q, parent[ii, jj + 1, kk])
+    if oz != 0.0:
+        v += oz * van_leer_slope(parent[ii, jj, kk - 1], q, parent[ii, jj, kk + 1])
+    return v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _interpolate(parent, u0, u1, u2, stagger):
+    """Monotone interpolation of ``parent`` at parent cell coordinates (u0, u1, u2)."""
+    i0 = math.floor(u0)
+    i1 = math.floor(u1)
+    i2 = math.floor(u2)
+    o0 = 0.0 if stagger == 0 else u0 - i0 - 0.5
+    o1 = 0.0 if stagger == 1 else u1 - i1 - 0.5
+    o2 = 0.0 if stagger == 2 else u2 - i2 - 0.5
+    v = _parent_value(parent, i0, i1, i2, o0, o1, o2)
+    if stagger < 0:
+        return v
+    if stagger == 0:
+        w = u0 - i0
+        e0, e1, e2 = 1, 0, 0
+    elif stagger == 1:
+        w = u1 - i1
+        e0, e1, e2 = 0, 1, 0
+    else:
+        w = u2 - i2
+        e0, e1, e2 = 0, 0, 1
+    if w > 0.0:
+        v2 = _parent_value(parent, i0 + e0, i1 + e1, i2 + e2, o0, o1, o2)
+        v = (1.0 - w) * v + w * v2
+    return v
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
+    """Fill the child's ghosts (and its boundary faces) from the parent.
+
+    Parameters
+    ----------
+    parent, child : ndarray (with ghosts)
+    stagger : int
+        Axis along which the field is face-centred (-1 for cell-centred fields).
+    ratio : int
+        Parent dx / child dx.
+    corner : ndarray (3,)
+        Parent cell coordinate (index units, ghosts included) of the child's lower corner.
+    ng : int
+        Ghost layers of both arrays.
+    """
+    n0, n1, n2 = child.shape
+    na = np.array([n0 - 2 * ng, n1 - 2 * ng, n2 - 2 * ng])
+    inv = 1.0 / ratio
+    for i in prange(n0):
+        in_i = ng <= i < ng + na[0] and not (stagger == 0 and i == ng)
+        u0 = corner[0] + ((i - ng) + (0.0 if stagger == 0 else 0.5)) * inv
+        for j in range(n1):
+            in_j = ng <= j < ng + na[1] and not (stagger == 1 and j == ng)
+            u1 = corner[1] + ((j - ng) + (0.0 if stagger == 1 else 0.5)) * inv
+            if in_i and in_j:
+                # only the z-ghosts (and the lower z boundary face) of this column
+                k_low = ng + 1 if stagger == 2 else ng
+                k = 0
+                while k < n2:
+                    if k == k_low:
+                        k = ng + na[2]  # jump over the active cells
+                        continue
+                    u2 = corner[2] + ((k - ng) + (0.0 if stagger == 2 else 0.5)) * inv
+                    child[i, j, k] = _interpolate(parent, u0, u1, u2, stagger)
+                    k += 1
+            else:
+                for k in range(n2):
+                    u2 = corner[2] + ((k - ng) + (0.0 if stagger == 2 else 0.5)) * inv
+                    child[i, j, k] = _interpolate(parent, u0, u1, u2, stagger)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def restrict_density(child, parent, ratio, start, ng):
+    """Parent cells under the child = mean of the ratio^3 child cells [g/cm^3].
+
+    ``start`` (3,) is the parent index (ghosts included) of the first covered cell.
+    """
+    nc0 = (child.shape[0] - 2 * ng) // ratio
+    nc1 = (child.shape[1] - 2 * ng) // ratio
+    nc2 = (child.shape[2] - 2 * ng) // ratio
+    norm = 1.0 / ratio**3
+    for a in prange(nc0):
+        for b in range(nc1):
+            for c in range(nc2):
+                s = 0.0
+                for p in range(ratio):
+                    for q in range(ratio):
+                        for r in range(ratio):
+                            s += child[ng + a * ratio + p, ng + b * ratio + q,
+                                       ng + c * ratio + r]
+                parent[start[0] + a, start[1] + b, start[2] + c] = s * norm
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def restrict_velocity(child_v, child_rho, parent_v, parent_rho, axis, ratio, start, ng):
+    """Parent faces strictly inside the child along ``axis`` get the child's mean momentum.
+
+    v_parent = <rho_f v>_child / rho_f,parent over the ratio^2 child faces that tile the
+    parent face, rho_f the mean of the two cells sharing a face.  ``parent_rho`` must
+    already hold the restricted density.
+    """
+    nc = np.array([(child_v.shape[0] - 2 * ng) // ratio, (child_v.shape[1] - 2 * ng) // ratio,
+                   (child_v.shape[2] - 2 * ng) // ratio])
+    e = np.zeros(3, dtype=np.int64)
+    e[axis] = 1
+    lo = e.copy()  # skip the face on the child's lower boundary along axis
+    norm = 1.0 / ratio**2
+    for a in prange(lo[0], nc[0]):
+        for b in range(lo[1], nc[1]):
+            for c in range(lo[2], nc[2]):
+                s = 0.0
+                for p in range(ratio if e[0] == 0 else 1):
+                    for q in range(ratio if e[1] == 0 else 1):
+                        for r in range(ratio if e[2] == 0 else 1):
+                            i = ng + a * ratio + p
+                            j = ng + b * ratio + q
+                            k = ng + c * ratio + r
+                            rf = 0.5 * (child_rho[i, j, k]
+                                        + child_rho[i - e[0], j - e[1], k - e[2]])
+                            s += rf * child_v[i, j, k]
+                I = start[0] + a
+                J = start[1] + b
+                K = start[2] + c
+                rf = 0.5 * (parent_rho[I, J, K] + parent_rho[I - e[0], J - e[1], K - e[2]])
+                parent_v[I, J, K] = s * norm / rf

@@ -1,0 +1,564 @@
+"""Self-gravity of the nested grids: del^2 phi = 4 pi G rho with PETSc multigrid.
+
+Each level is one 3-D DMDA (petsc4py) with a second-order 7-point Laplacian on
+the cell centres, solved by conjugate gradients preconditioned with geometric
+multigrid (PCMG) over a hierarchy of coarsened DMDAs: cell-centred trilinear
+prolongation, restriction its (scaled) transpose, the 7-point operator
+rediscretised on every coarse DMDA (Galerkin P^T A P when an axis cannot be
+halved), one SSOR sweep pair as smoother, LU on the coarsest level.  The base
+level takes Dirichlet values from a multipole expansion of its mass
+(:mod:`grid.multipole`), each child level from its parent's potential.
+Everything is built once; each solve starts from the previous potential.
+See ``docs/poisson.md``.
+
+Layout: a level's arrays are C-ordered (nx, ny, nz) in cgs.  Its DMDA is
+created with sizes (nz, ny, nx), so that the DMDA's natural ordering (first
+index fastest) is the arrays' C order and local vector blocks copy straight in.
+"""
+
+from __future__ import annotations
+
+import shlex
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import petsc4py
+
+petsc4py.init()
+from petsc4py import PETSc  # noqa: E402  (petsc4py.init must run first)
+
+from .multipole import boundary_codes, interpolated_faces, multipole_faces  # noqa: E402
+from .poisson_kernels import (  # noqa: E402
+    DIRICHLET,
+    NEUMANN,
+    PERIODIC,
+    laplacian_csr,
+    poisson_rhs,
+    prolongation_csr,
+)
+
+#: Default options prefix of the gravity solver.
+OPTIONS_PREFIX = "grav_"
+#: Default relative tolerance ||b - A phi||_2 / ||b||_2.
+RTOL = 1e-8
+#: Coarsening stops once a level has at most this many cells (solved directly).
+COARSEST_CELLS = 1000
+
+
+class PoissonError(RuntimeError):
+    """A Poisson solve did not converge."""
+
+
+@dataclass(frozen=True)
+class _Box:
+    """Cells (nx, ny, nz) of one multigrid level and the owned box lo <= idx < hi."""
+
+    shape: tuple[int, int, int]
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+
+    @property
+    def local_cells(self) -> int:
+        return int(np.prod(np.subtract(self.hi, self.lo)))
+
+    @property
+    def cells(self) -> int:
+        return int(np.prod(self.shape))
+
+
+def coarsened_shapes(shape: tuple[int, int, int], *, periodic: bool = False,
+                     coarsest_cells: int = COARSEST_CELLS) -> list[tuple[int, int, int]]:
+    """Multigrid level shapes, finest first.
+
+    Every axis whose extent is even is halved (an axis stays if odd or if the
+    half would be below 2 cells, or below 4 when periodic) until the level has
+    at most ``coarsest_cells`` cells or no axis can be halved.
+    """
+    shapes = [tuple(int(n) for n in shape)]
+    floor = 4 if periodic else 2
+    while int(np.prod(shapes[-1])) > coarsest_cells:
+        cur = shapes[-1]
+        nxt = tuple(n // 2 if n % 2 == 0 and n // 2 >= floor else n for n in cur)
+        if nxt == cur:
+            break
+        shapes.append(nxt)
+    return shapes
+
+
+def _halves_every_axis(shapes) -> bool:
+    """True if each multigrid level halves all three axes of the one above."""
+    return all(all(2 * c == f for c, f in zip(coarse, fine))
+               for fine, coarse in zip(shapes[:-1], shapes[1:]))
+
+
+def _petsc_boundary(code: int):
+    return PETSc.DM.BoundaryType.PERIODIC if code == PERIODIC else PETSc.DM.BoundaryType.NONE
+
+
+def _create_dmda(shape, codes, comm, ownership=None):
+    """DMDA for cells ``shape`` (nx, ny, nz), created with reversed sizes (see module doc)."""
+    da = PETSc.DMDA().create(
+        dim=3, dof=1, sizes=tuple(reversed(shape)),
+        boundary_type=tuple(_petsc_boundary(codes[2 * a]) for a in (2, 1, 0)),
+        stencil_type=PETSc.DMDA.StencilType.STAR, stencil_width=1,
+        ownership_ranges=ownership, comm=comm)
+    return da
+
+
+def _owned_box(da, shape) -> _Box:
+    """The DMDA's owned box in (x, y, z) = reversed DMDA axes."""
+    ranges = da.getRanges()  # ((zs, ze), (ys, ye), (xs, xe)) in our naming
+    lo = tuple(int(ranges[2 - a][0]) for a in range(3))
+    hi = tuple(int(ranges[2 - a][1]) for a in range(3))
+    return _Box(tuple(shape), lo, hi)
+
+
+def _coarse_ownership(da, fine_shape, coarse_shape):
+    """Ownership ranges of the next coarser DMDA: each rank's range halved along
+    the halved axes, so that a coarse cell lives on the rank of its children."""
+    ranges = da.getOwnershipRanges()  # DMDA axis order: (z, y, x) in our naming
+    out = []
+    for dmda_axis, r in enumerate(ranges):
+        axis = 2 - dmda_axis
+        r = np.asarray(r, dtype=PETSc.IntType)
+        out.append(r // 2 if coarse_shape[axis] != fine_shape[axis] else r)
+    return tuple(out)
+
+
+def _csr_matrix(rows: _Box, cols: _Box, csr, col_da, comm):
+    """AIJ matrix from local CSR rows with natural column indices."""
+    indptr, indices, data = csr
+    if comm.getSize() > 1:
+        indices = col_da.getAO().app2petsc(indices.astype(PETSc.IntType, copy=False))
+    mat = PETSc.Mat().createAIJ(
+        size=((rows.local_cells, rows.cells), (cols.local_cells, cols.cells)),
+        csr=(indptr.astype(PETSc.IntType, copy=False),
+             indices.astype(PETSc.IntType, copy=False), data),
+        comm=comm)
+    mat.assemble()
+    return mat
+
+
+def _parse_options(options) -> list[tuple[str, str | None]]:
+    """PETSc options from a string ("-ksp_monitor -ksp_rtol 1e-10") or a dict."""
+    if options is None:
+        return []
+    if isinstance(options, dict):
+        return [(str(k).lstrip("-"), None if v is None else str(v)) for k, v in options.items()]
+    tokens = shlex.split(str(options))
+    out = []
+    i = 0
+    while i < len(tokens):
+        key = tokens[i]
+        if not key.startswith("-") or _is_number(key):
+            raise ValueError(f"PETSc option expected, got {key!r} in {options!r}")
+        value = None
+        if i + 1 < len(tokens) and (not tokens[i + 1].startswith("-")
+                                    or _is_number(tokens[i + 1])):
+            value = tokens[i + 1]
+            i += 1
+        out.append((key.lstrip("-"), value))
+        i += 1
+    return out
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+class LevelPoisson:
+    """The linear solve A phi = b on one level, A = -dx^2 del^2 (7-point).
+
+    Parameters
+    ----------
+    shape : tuple (nx, ny, nz)
+        Cells.
+    codes : numpy.ndarray (6,)
+        Face boundary codes (:func:`grid.multipole.boundary_codes`).
+    prefix : str
+        PETSc options prefix of the KSP (its PC and levels inherit it).
+    rtol : float
+        Relative tolerance on the unpreconditioned residual 2-norm.
+    comm : petsc4py.PETSc.Comm, optional
+        Communicator (one rank is what is tested).
+    coarsest_cells : int
+        Coarsening stops at this many cells (:func:`coarsened_shapes`).
+    coarse_operator : {"rediscretised", "galerkin"}, optional
+        Coarse-level matrices: the same 7-point operator on each coarse DMDA
+        (default when every level halves every axis) or P^T A P.
+
+    Notes
+    -----
+    The DMDA hierarchy, the matrices, prolongations and the KSP are created here
+    once.  :meth:`solve` keeps its solution vector, the initial guess of the
+    next solve.
+    """
+
+    def __init__(self, shape, codes, *, prefix: str = OPTIONS_PREFIX, rtol: float = RTOL,
+                 comm=None, coarsest_cells: int = COARSEST_CELLS,
+                 coarse_operator: str | None = None):
+        comm = PETSc.COMM_WORLD if comm is None else comm
+        self.codes = np.asarray(codes, np.int64)
+        self.periodic = bool(np.all(self.codes == PERIODIC))
+        shapes = coarsened_shapes(shape, periodic=self.periodic, coarsest_cells=coarsest_cells)
+        self.level_shapes = shapes
+        das, boxes = [], []
+        ownership = None
+        for lv, s in enumerate(shapes):
+            da = _create_dmda(s, self.codes, comm, ownership)
+            das.append(da)
+            boxes.append(_owned_box(da, s))
+            if lv + 1 < len(shapes):
+                ownership = _coarse_ownership(da, s, shapes[lv + 1])
+        self.da = das[0]
+        self.box = boxes[0]
+        self._das = das
+        if coarse_operator is None:
+            coarse_operator = "rediscretised" if _halves_every_axis(shapes) else "galerkin"
+        if coarse_operator not in ("rediscretised", "galerkin"):
+            raise ValueError(f"coarse_operator must be 'rediscretised' or 'galerkin', "
+                             f"got {coarse_operator!r}")
+        if coarse_operator == "rediscretised" and not _halves_every_axis(shapes):
+            raise ValueError("rediscretised coarse operators need every axis halved on "
+                             f"every level, got {shapes}")
+        self.coarse_operator = coarse_operator
+        n_ops = len(shapes) if coarse_operator == "rediscretised" else 1
+        self._operators = [self._laplacian(boxes[lv], das[lv], comm) for lv in range(n_ops)]
+        self.matrix = self._operators[0]
+        if self.periodic:
+            self._nullspace = PETSc.NullSpace().create(constant=True, comm=comm)
+            self.matrix.setNullSpace(self._nullspace)
+        self._prolongations = [
+            _csr_matrix(boxes[lv], boxes[lv + 1],
+                        prolongation_csr(np.asarray(boxes[lv].shape, np.int64),
+                                         np.asarray(boxes[lv + 1].shape, np.int64),
+                                         np.asarray(boxes[lv].lo, np.int64),
+                                         np.asarray(boxes[lv].hi, np.int64), self.codes),
+                        das[lv + 1], comm)
+            for lv in range(len(shapes) - 1)]
+        # Restriction as an explicit matrix (a MatMult is cheaper than MatMultTranspose).
+        # With rediscretised operators A_l = -dx_l^2 del^2 the consistent scaling of
+        # P^T is 1/2: full weighting (P^T / 8) times the ratio dx_c^2 / dx_f^2 = 4.
+        self._restrictions = []
+        for prolong in self._prolongations:
+            restrict = PETSc.Mat()
+            prolong.transpose(restrict)
+            if coarse_operator == "rediscretised":
+                restrict.scale(0.5)
+            self._restrictions.append(restrict)
+        self.ksp = self._create_ksp(prefix, rtol, comm)
+        self.x = self.da.createGlobalVec()
+        self.b = self.da.createGlobalVec()
+        self.x.set(0.0)
+        self.setup_seconds = 0.0
+        self._set_up = False
+
+    def _laplacian(self, box: _Box, da, comm):
+        csr = laplacian_csr(np.asarray(box.shape, np.int64), np.asarray(box.lo, np.int64),
+                            np.asarray(box.hi, np.int64), self.codes)
+        return _csr_matrix(box, box, csr, da, comm)
+
+    def _create_ksp(self, prefix, rtol, comm):
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(self.matrix)
+        ksp.setType(PETSc.KSP.Type.CG)
+        ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+        ksp.setTolerances(rtol=rtol, atol=0.0, max_it=200)
+        ksp.setInitialGuessNonzero(True)
+        pc = ksp.getPC()
+        n_levels = len(self.level_shapes)
+        if n_levels == 1:
+            pc.setType(PETSc.PC.Type.SVD if self.periodic else PETSc.PC.Type.CHOLESKY)
+        else:
+            pc.setType(PETSc.PC.Type.MG)
+            pc.setMGLevels(n_levels)
+            pc.setMGType(PETSc.PC.MGType.MULTIPLICATIVE)
+            pc.setMGCycleType(PETSc.PC.MGCycleType.V)
+            # PETSc numbers multigrid levels coarsest = 0; ours are finest = 0.
+            for lv, (prolong, restrict) in enumerate(zip(self._prolongations,
+                                                          self._restrictions)):
+                pc.setMGInterpolation(n_levels - 1 - lv, prolong)
+                pc.setMGRestriction(n_levels - 1 - lv, restrict)
+            if self.coarse_operator == "rediscretised":
+                for lv in range(1, n_levels):
+                    level_ksp = (pc.getMGCoarseSolve() if lv == n_levels - 1
+                                 else pc.getMGSmoother(n_levels - 1 - lv))
+                    level_ksp.setOperators(self._operators[lv])
+            for petsc_level in range(1, n_levels):
+                smoother = pc.getMGSmoother(petsc_level)
+                # One SSOR application (a forward and a backward Gauss-Seidel sweep)
+                # before and after the coarse correction: the V-cycle stays symmetric,
+                # as CG needs, and this was the fastest smoother measured.
+                smoother.setType(PETSc.KSP.Type.RICHARDSON)
+                smoother.getPC().setType(PETSc.PC.Type.SOR)
+                smoother.setTolerances(max_it=1)
+            coarse = pc.getMGCoarseSolve()
+            coarse.setType(PETSc.KSP.Type.PREONLY)
+            coarse.getPC().setType(PETSc.PC.Type.SVD if self.periodic else PETSc.PC.Type.LU)
+        # petsc4py has no PCMGSetGalerkin: the Galerkin default goes through the
+        # options database, only for the duration of setFromOptions.
+        opts = PETSc.Options()
+        galerkin = prefix + "pc_mg_galerkin"
+        added = (n_levels > 1 and self.coarse_operator == "galerkin"
+                 and not opts.hasName(galerkin))
+        if added:
+            opts.setValue(galerkin, "both")
+        try:
+            ksp.setFromOptions()
+        finally:
+            if added:
+                opts.delValue(galerkin)
+        return ksp
+
+    def solve(self, rhs: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Solve A phi = b from the previous solution.
+
+        Parameters
+        ----------
+        rhs : numpy.ndarray (nx, ny, nz)
+            b [erg g^-1] (:func:`grid.poisson_kernels.poisson_rhs`).
+
+        Returns
+        -------
+        phi : numpy.ndarray (nx, ny, nz)
+            Potential [erg g^-1] on the owned box (the whole level on one rank).
+        stats : dict
+            ksp_type, pc_type, iterations, residual (||b - A phi||_2),
+            rel_residual (/ ||b||_2), converged_reason, seconds (this solve),
+            setup_seconds (PCMG set-up, first solve only).
+        """
+        lo, hi = self.box.lo, self.box.hi
+        local = rhs[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+        self.b.getArray()[:] = local.ravel()
+        if not self._set_up:
+            start = time.perf_counter()
+            self.ksp.setUp()
+            self.setup_seconds = time.perf_counter() - start
+            self._set_up = True
+        start = time.perf_counter()
+        self.ksp.solve(self.b, self.x)
+        seconds = time.perf_counter() - start
+        if self.periodic:
+            self._nullspace.remove(self.x)
+        b_norm = self.b.norm()
+        residual = float(self.ksp.getResidualNorm())
+        reason = int(self.ksp.getConvergedReason())
+        stats = {
+            "ksp_type": self.ksp.getType(),
+            "pc_type": self.ksp.getPC().getType(),
+            "iterations": int(self.ksp.getIterationNumber()),
+            "residual": residual,
+            "rel_residual": residual / b_norm if b_norm > 0.0 else 0.0,
+            "converged_reason": reason,
+            "seconds": seconds,
+            "setup_seconds": self.setup_seconds,
+            "mg_levels": len(self.level_shapes),
+        }
+        if reason < 0:
+            raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
+        phi = self.x.getArray(readonly=True).reshape(np.subtract(hi, lo)).copy()
+        return phi, stats
+
+    def reset(self) -> None:
+        """Forget the previous solution (next solve starts from zero)."""
+        self.x.set(0.0)
+
+    def destroy(self) -> None:
+        """Free the PETSc objects."""
+        for obj in [self.ksp, self.x, self.b, *self._operators, *self._prolongations,
+                    *self._restrictions, *self._das]:
+            obj.destroy()
+
+
+class NestedPoisson:
+    """Potential of every nested level: del^2 phi = 4 pi G rho.
+
+    Parameters
+    ----------
+    geometries : list of cases.geometry.LevelGeometry
+        ``level_geometries(spec)``, base first (or one level).
+    G : float
+        Gravitational constant [cm^3 g^-1 s^-2] (``cases.units.G``).
+    options : str or dict, optional
+        PETSc options without the prefix (``"-ksp_monitor -ksp_rtol 1e-10"``);
+        they are added to the PETSc options database under ``prefix`` for the
+        life of this solver.  PETSC_OPTIONS (read at start-up) takes prefixed
+        names, e.g. ``-grav_ksp_monitor``.
+    periodic : bool
+        One periodic level; the mean density is subtracted (Jeans test).
+    mirror_z : bool, optional
+        Only z >= 0 stored, z = 0 a mirror plane (Neumann).  Default: inferred
+        from the base level's lower z edge lying at 0.
+    rtol : float
+        Relative residual tolerance of each level's solve.
+    prefix : str
+        PETSc options prefix.
+    coarse_operator : {"rediscretised", "galerkin"}, optional
+        Multigrid coarse-level matrices (:class:`LevelPoisson`).
+
+    Attributes
+    ----------
+    last_stats : list of dict
+        One dict per level from the last :meth:`solve`: ksp_type, pc_type,
+        iterations, residual, rel_residual, converged_reason, seconds, ...
+    boundary_faces : list of tuple
+        The face potentials used in the last solve, per level (six arrays each,
+        empty on non-Dirichlet faces; order x-, x+, y-, y+, z-, z+).
+
+    Notes
+    -----
+    Levels are solved base first; a child sees its own density only, and its
+    parent's potential only through the boundary values.  The density of a
+    parent under a child must be the child's conservative average, as the
+    hydrodynamics keeps it.
+    """
+
+    def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
+                 mirror_z: bool | None = None, rtol: float = RTOL,
+                 prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None):
+        geometries = list(geometries)
+        if not geometries:
+            raise ValueError("NestedPoisson needs at least one level")
+        if periodic and len(geometries) != 1:
+            raise ValueError(f"periodic=True takes one level, got {len(geometries)}")
+        if not G > 0.0:
+            raise ValueError(f"G must be positive, got {G!r}")
+        if mirror_z is None:
+            mirror_z = (not periodic) and geometries[0].origin[2] == 0.0
+        self.geometries = geometries
+        self.G = float(G)
+        self.periodic = bool(periodic)
+        self.mirror_z = bool(mirror_z)
+        self.codes = boundary_codes(periodic=self.periodic, mirror_z=self.mirror_z)
+        self.prefix = prefix
+        self._inserted = self._insert_options(_parse_options(options))
+        self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
+                                    coarse_operator=coarse_operator)
+                       for g in geometries]
+        self.last_stats: list[dict] = [{} for _ in geometries]
+        self.boundary_faces: list[tuple] = [() for _ in geometries]
+        self.phi: list[np.ndarray | None] = [None for _ in geometries]
+
+    def _insert_options(self, pairs):
+        opts = PETSc.Options()
+        inserted = []
+        for key, value in pairs:
+            name = key if key.startswith(self.prefix) else self.prefix + key
+            opts.setValue(name, "" if value is None else value)
+            inserted.append(name)
+        return inserted
+
+    def _check(self, rho_levels):
+        if len(rho_levels) != len(self.geometries):
+            raise ValueError(f"expected {len(self.geometries)} density arrays, "
+                             f"got {len(rho_levels)}")
+        out = []
+        for g, rho in zip(self.geometries, rho_levels):
+            rho = np.ascontiguousarray(rho, dtype=np.float64)
+            if rho.shape != tuple(g.shape):
+                raise ValueError(f"level {g.index}: density shape {rho.shape}, "
+                                 f"expected {tuple(g.shape)}")
+            if not np.all(np.isfinite(rho)):
+                raise ValueError(f"level {g.index}: density has non-finite values")
+            out.append(rho)
+        return out
+
+    def boundary_values(self, level: int, rho: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Face potentials of ``level``: multipole (base) or parent interpolation."""
+        if self.periodic:
+            return tuple(np.empty((0, 0)) for _ in range(6))
+        if level == 0:
+            return multipole_faces(rho, self.geometries[0], self.G, self.codes,
+                                   mirror_z=self.mirror_z)
+        return interpolated_faces(self.phi[level - 1], self.geometries[level - 1],
+                                  self.geometries[level], self.codes,
+                                  mirror_z=self.mirror_z)
+
+    def solve(self, rho_levels) -> list[np.ndarray]:
+        """Potentials of all levels.
+
+        Parameters
+        ----------
+        rho_levels : list of numpy.ndarray
+            Density [g cm^-3] per level, shapes ``geometry.shape``.
+
+        Returns
+        -------
+        list of numpy.ndarray
+            Potential [erg g^-1] per level, same shapes (zero mean if periodic).
+        """
+        rho_levels = self._check(rho_levels)
+        for lv, (geom, rho) in enumerate(zip(self.geometries, rho_levels)):
+            if self.periodic:
+                rho = rho - rho.mean()
+            faces = self.boundary_values(lv, rho)
+            rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * geom.dx**2, faces, self.codes)
+            phi, stats = self.levels[lv].solve(rhs)
+            stats["level"] = lv
+            self.phi[lv] = phi
+            self.boundary_faces[lv] = faces
+            self.last_stats[lv] = stats
+        return [p.copy() for p in self.phi]
+
+    def padded(self, level: int) -> np.ndarray:
+        """Last potential of ``level`` with one ghost layer, shape (nx+2, ny+2, nz+2).
+
+        Ghosts follow the boundary conditions of the solve: 2 phi_b - phi_in on
+        Dirichlet faces, phi_in on the mirror plane, wrapped when periodic; so
+        one-sided differences at the edge use the face values.  Edge and corner
+        ghosts are not defined (zero).
+        """
+        phi = self.phi[level]
+        if phi is None:
+            raise RuntimeError("no solve yet")
+        faces = self.boundary_faces[level]
+        out = np.zeros(tuple(n + 2 for n in phi.shape))
+        out[1:-1, 1:-1, 1:-1] = phi
+        for face in range(6):
+            axis, side = divmod(face, 2)
+            ghost = [slice(1, -1)] * 3
+            inner = [slice(None)] * 3
+            ghost[axis] = -1 if side else 0
+            inner[axis] = -1 if side else 0
+            inner_vals = phi[tuple(inner)]
+            code = self.codes[face]
+            if code == DIRICHLET:
+                vals = 2.0 * faces[face] - inner_vals
+            elif code == NEUMANN:
+                vals = inner_vals
+            else:
+                wrap = [slice(None)] * 3
+                wrap[axis] = 0 if side else -1
+                vals = phi[tuple(wrap)]
+            out[tuple(ghost)] = vals
+        return out
+
+    def reset(self) -> None:
+        """Forget the previous potentials (next solve starts from zero)."""
+        for lev in self.levels:
+            lev.reset()
+
+    def warm_start_state(self) -> list[np.ndarray]:
+        """The initial guesses of the next solve (one array per level), for checkpoints."""
+        return [lev.x.getArray(readonly=True).copy() for lev in self.levels]
+
+    def restore_warm_start(self, arrays: list[np.ndarray]) -> None:
+        """Set the initial guesses of the next solve (from :meth:`warm_start_state`)."""
+        for lev, arr in zip(self.levels, arrays):
+            lev.x.setArray(np.ascontiguousarray(arr, dtype=np.float64))
+
+    def close(self) -> None:
+        """Free the PETSc objects and remove the options this solver added."""
+        for lev in self.levels:
+            lev.destroy()
+        self.levels = []
+        opts = PETSc.Options()
+        for name in self._inserted:
+            opts.delValue(name)
+        self._inserted = []

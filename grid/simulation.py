@@ -1,0 +1,499 @@
+"""The grid solver object: nested-grid isothermal hydrodynamics with self-gravity.
+
+:class:`GridSimulation` answers the solver protocol of :mod:`cases.driver`; the
+functions above it orchestrate the kernels of :mod:`grid.source_kernels`,
+:mod:`grid.transport_kernels` and :mod:`grid.boundary_kernels`.  :func:`build_solver`
+builds one from a case spec (levels from :mod:`cases.geometry`, fields from
+:mod:`cases.ic_grid`, gravity from :mod:`grid.poisson` when it is importable).
+
+A global step of size dt on every level (the finest level's dx sets dt):
+
+1. ghosts of all levels (base from the physical boundaries, children from the parent);
+2. source step on every level (pressure, viscosity, gravity from phi);
+3. three transport sweeps, x-y-z on even steps and z-y-x on odd steps, with the ghosts of
+   all levels refreshed before each sweep and the parents' mass refluxed at the child
+   boundaries after it;
+4. restriction of every child onto its parent, finest first.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numba
+import numpy as np
+
+from cases.derived import rho0
+from cases.eos import eos_params
+from cases.geometry import level_geometries
+from cases.ic_grid import make_grid_levels
+from cases.spec import CaseSpec
+from cases.units import G
+
+from . import boundary_kernels as bk
+from . import source_kernels as sk
+from . import transport_kernels as tk
+from .diagnostics import coverage_weights, hierarchy_diagnostics
+from .heating import heating_params, jeans_statistics
+from .levels import (
+    STAGGER,
+    VELOCITIES,
+    Level,
+    ScratchPool,
+    default_storage,
+    levels_from_fields,
+)
+from .timestep import inverse_time_step
+
+log = logging.getLogger("sphgrid.grid")
+
+#: Below this many cells per level the kernels run on one thread: launching the thread
+#: team costs more than the loop (milliseconds on a loaded machine).
+PARALLEL_MIN_CELLS = 100_000
+
+#: Steps between Jeans-number checks (each check is one pass over the cells).
+JEANS_CHECK_EVERY = 10
+
+Gravity = Callable[[list[np.ndarray]], list[np.ndarray]]
+
+AXES = ((1, 0, 0), (0, 1, 0), (0, 0, 1))
+
+
+def fill_ghosts(levels: list[Level], boundaries, names=("rho", "vx", "vy", "vz")) -> None:
+    """Fill the ghosts of ``names`` on every level, coarse to fine.
+
+    ``boundaries`` is ((x_lower, x_upper), (y_lower, y_upper), (z_lower, z_upper)) of the
+    base; children take everything from their parent except a reflecting side, which
+    stays a reflecting side on every level (the mirror plane).
+    """
+    for lev_index, lev in enumerate(levels):
+        for name in names:
+            lev.exchange(name)
+            arr = getattr(lev, name)
+            stag = STAGGER[name]
+            if lev_index == 0:
+                for ax in range(3):
+                    for side, kind in zip(("lower", "upper"), boundaries[ax]):
+                        bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+            else:
+                parent = getattr(levels[lev_index - 1], name)
+                bk.prolong_ghosts(parent, arr, stag, lev.ratio, lev.corner, lev.ng)
+                for ax in range(3):
+                    for side, kind in zip(("lower", "upper"), boundaries[ax]):
+                        if kind == "reflect" and _touches(lev, levels[0], ax, side):
+                            bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+
+
+def _touches(lev: Level, base: Level, ax: int, side: str) -> bool:
+    """True when ``lev``'s ``side`` along ``ax`` lies on the base's boundary."""
+    if side == "lower":
+        return abs(lev.geometry.origin[ax] - base.geometry.origin[ax]) < 1e-9 * base.dx
+    return abs(lev.geometry.upper[ax] - base.geometry.upper[ax]) < 1e-9 * base.dx
+
+
+def source_step(lev: Level, dt: float, eos: np.ndarray, heat: np.ndarray,
+                c_visc: float) -> None:
+    """Pressure, viscosity and gravity accelerations of the face velocities of one level."""
+    s = lev.scratch
+    lo, hi = lev.bounds(grow=1)
+    hi_q = hi - 1  # zone pressures on [ng - 1, ng + n)
+    sk.zone_pressures(lev.rho, lev.vx, lev.vy, lev.vz, eos, heat, c_visc, lo, hi_q,
+                      s["p"], s["qx"], s["qy"], s["qz"])
+    lo, hi = lev.bounds()
+    sk.accelerate(lev.vx, lev.vy, lev.vz, lev.rho, s["p"], s["qx"], s["qy"], s["qz"],
+                  lev.phi, dt, lev.dx, lo, hi)
+
+
+def transport_sweep(lev: Level, axis: int, dt: float) -> float:
+    """Advect density and momenta of one level along ``axis``; return the mass flux
+    through the level's outer faces along that axis, (out - in) dt dA [g]."""
+    s = lev.scratch
+    g = lev.ng
+    n = lev.n
+    dtdx = dt / lev.dx
+    t1, t2 = [t for t in range(3) if t != axis]
+    vd, vt1, vt2 = (getattr(lev, VELOCITIES[a]) for a in (axis, t1, t2))
+    od, o1, o2 = AXES[axis], AXES[t1], AXES[t2]
+    # mass fluxes on d-faces [g-1, g+n] and across on [g-1, g+n)
+    lo = np.full(3, g - 1, dtype=np.int64)
+    hi = np.array([g + m for m in n], dtype=np.int64)
+    hi[axis] += 1
+    tk.mass_flux(lev.rho, vd, od, dtdx, lo, hi, s["flux"])
+    hi_rho = hi.copy()
+    hi_rho[axis] -= 1
+    tk.update_density(lev.rho, s["flux"], od, dtdx, lo, hi_rho, s["rho_new"])
+    lo_a, hi_a = lev.bounds()
+    lo_m = lo_a.copy()
+    lo_m[axis] -= 1
+    hi_m = hi_a.copy()
+    hi_m[axis] += 1
+    tk.momentum_fluxes(vd, vt1, vt2, s["flux"], od, o1, o2, dtdx, lo_m, hi_m,
+                       s["mflux"], s["p"], s["qx"])
+    tk.sweep_update(vd, vt1, vt2, lev.rho, s["rho_new"], s["mflux"], s["p"], s["qx"],
+                    od, o1, o2, dtdx, lo_a, hi_a)
+    out = _boundary_flux(s["flux"], axis, g, n) * dt * lev.dx**2
+    s["rho_new"] = lev.commit_density(s["rho_new"])
+    return out
+
+
+def _boundary_flux(flux: np.ndarray, axis: int, g: int, n) -> float:
+    f = np.moveaxis(flux, axis, 0)
+    t = [m for a, m in enumerate(n) if a != axis]
+    lower = f[g, g:g + t[0], g:g + t[1]]
+    upper = f[g + n[axis], g:g + t[0], g:g + t[1]]
+    return float(upper.sum() - lower.sum())
+
+
+def _plane(arr: np.ndarray, axis: int, index: int, lo, hi) -> np.ndarray:
+    """A copy of arr at ``index`` along ``axis``, over [lo, hi) on the two other axes."""
+    sl = [slice(a, b) for a, b in zip(lo, hi)]
+    sl[axis] = index
+    return arr[tuple(sl)].copy()
+
+
+def boundary_fluxes(levels: list[Level], k: int, axis: int) -> dict[str, np.ndarray]:
+    """Mass fluxes of level k's last sweep needed to reflux at its child's and its own
+    boundary: the parent-side fluxes on the child's boundary faces ('parent_lo/hi') and
+    the level's own boundary fluxes averaged over each parent face ('child_lo/hi')."""
+    lev = levels[k]
+    flux = lev.scratch["flux"]
+    g = lev.ng
+    out: dict[str, np.ndarray] = {}
+    if k > 0:
+        r = lev.ratio
+        lo = [g] * 3
+        hi = [g + m for m in lev.n]
+        for name, index in (("child_lo", g), ("child_hi", g + lev.n[axis])):
+            plane = _plane(flux, axis, index, lo, hi)
+            m1, m2 = plane.shape
+            out[name] = plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
+    if k + 1 < len(levels):
+        child = levels[k + 1]
+        lo = [int(s) for s in child.start]
+        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        out["parent_lo"] = _plane(flux, axis, lo[axis], lo, hi)
+        out["parent_hi"] = _plane(flux, axis, hi[axis], lo, hi)
+    return out
+
+
+def reflux(levels: list[Level], fluxes: list[dict[str, np.ndarray]], axis: int, dt: float,
+           boundaries) -> None:
+    """Make each parent's update conservative at its child's boundary along ``axis``.
+
+    The parent cell just outside a child face was updated with the parent's own flux
+    through that face; it gets the child's (area-averaged, same dt) flux instead, so that
+    mass leaving the child enters the parent exactly (Berger & Colella 1989).  Momentum is
+    not refluxed.
+    """
+    for k in range(len(levels) - 1):
+        parent, child = levels[k], levels[k + 1]
+        lo = [int(s) for s in child.start]
+        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        f = dt / parent.dx
+        for side in ("lo", "hi"):
+            if boundaries[axis][0 if side == "lo" else 1] == "reflect" and _touches(
+                    child, levels[0], axis, "lower" if side == "lo" else "upper"):
+                continue
+            d = fluxes[k + 1][f"child_{side}"] - fluxes[k][f"parent_{side}"]
+            sl = [slice(a, b) for a, b in zip(lo, hi)]
+            sl[axis] = lo[axis] - 1 if side == "lo" else hi[axis]
+            parent.rho[tuple(sl)] += (-f if side == "lo" else f) * d
+
+
+def restrict(levels: list[Level]) -> None:
+    """Replace every parent's cells under its child by the child's averages, finest first."""
+    for k in range(len(levels) - 1, 0, -1):
+        child, parent = levels[k], levels[k - 1]
+        bk.restrict_density(child.rho, parent.rho, child.ratio, child.start, child.ng)
+        for ax, name in enumerate(VELOCITIES):
+            bk.restrict_velocity(getattr(child, name), child.rho, getattr(parent, name),
+                                 parent.rho, ax, child.ratio, child.start, child.ng)
+
+
+def sweep_order(step_index: int) -> tuple[int, int, int]:
+    """x-y-z on even steps, z-y-x on odd steps (Strang-like alternation)."""
+    return (0, 1, 2) if step_index % 2 == 0 else (2, 1, 0)
+
+
+
+class GridSimulation:
+    """Nested-grid hydro state and its time stepping (solver protocol of cases.driver).
+
+    Parameters
+    ----------
+    levels : list of Level
+        Base first; each level is the parent of the next.
+    eos : ndarray (4,)
+        :func:`cases.eos.eos_params`.
+    courant, viscosity : float
+        Courant number and the von Neumann-Richtmyer coefficient C_visc.
+    heating : bool
+        Truelove heating on/off; ``heating_eta`` its Jeans number eta_p.
+    boundaries : ((str, str), (str, str), (str, str))
+        Base boundary kinds per axis (lower, upper): outflow | reflect | periodic.
+    gravity : callable or None
+        ``phi_levels = gravity(rho_levels)`` on active arrays (cgs); None: no gravity.
+    """
+
+    name = "grid"
+    unit = "cells"
+
+    def __init__(self, levels: list[Level], eos: np.ndarray, *, courant: float = 0.5,
+                 viscosity: float = 0.1, heating: bool = False, heating_eta: float = 0.5,
+                 boundaries=(("outflow", "outflow"),) * 3, gravity: Gravity | None = None,
+                 g_const: float = G, t_unit: float = 1.0, case: str = "",
+                 gravity_stats: Callable[[], dict] | None = None):
+        self.levels = levels
+        self.eos = np.asarray(eos, dtype=np.float64)
+        self.courant = courant
+        self.viscosity = viscosity
+        self.heating = heating
+        self.heating_eta = heating_eta
+        self.boundaries = tuple(tuple(b) for b in boundaries)
+        self.mirror = self.boundaries[2][0] == "reflect"
+        self.gravity = gravity
+        self.gravity_stats = gravity_stats
+        self.g_const = g_const
+        self.t_unit = t_unit
+        self.case = case
+        self.t = 0.0
+        self.steps = 0
+        self.dt = 0.0
+        self.mass_outflow = 0.0
+        self.rho_max = 0.0
+        self.heat = [heating_params(heating, lev.dx, heating_eta, g_const) for lev in levels]
+        self.weights = coverage_weights(levels, self.mirror)
+        self.jeans_alarm: dict[str, Any] | None = None
+        self.log_sink: Callable[[str], None] | None = None
+        self._jeans: dict[str, float] = {}
+        self._events: list[str] = []
+        self.poisson = None  # the NestedPoisson behind ``gravity`` (warm start in checkpoints)
+        restrict(self.levels)
+        fill_ghosts(self.levels, self.boundaries)
+        self._solve_gravity()
+
+    # --- stepping -----------------------------------------------------------------------
+    def _solve_gravity(self) -> None:
+        if self.gravity is None:
+            return
+        phis = self.gravity([np.ascontiguousarray(lev.active("rho")) for lev in self.levels])
+        for lev, phi in zip(self.levels, phis):
+            lev.active("phi")[...] = phi
+        fill_ghosts(self.levels, self.boundaries, names=("phi",))
+
+    def time_step(self) -> float:
+        """Courant, viscous and acceleration limits over all levels [s]."""
+        inv = 0.0
+        for lev, heat in zip(self.levels, self.heat):
+            lo, hi = lev.bounds()
+            inv = max(inv, inverse_time_step(lev.rho, lev.vx, lev.vy, lev.vz, lev.phi, self.eos,
+                                             heat, self.viscosity, lev.dx, lo, hi))
+        return self.courant / inv if inv > 0 else math.inf
+
+    def step(self, t_stop: float) -> int:
+        """Advance all levels by one global step, never beyond ``t_stop`` [s].
+
+        Returns the number of cell updates (active cells of all levels).
+        """
+        big = max(lev.cells for lev in self.levels) >= PARALLEL_MIN_CELLS
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if big else 1)
+        dt = min(self.time_step(), t_stop - self.t)
+        if not dt > 0:
+            raise ValueError(f"no time left to step: t = {self.t}, t_stop = {t_stop}")
+        for lev, heat in zip(self.levels, self.heat):
+            source_step(lev, dt, self.eos, heat, self.viscosity)
+        for m, axis in enumerate(sweep_order(self.steps)):
+            # the source step changed only velocities: the density ghosts are still valid
+            fill_ghosts(self.levels, self.boundaries, names=VELOCITIES if m == 0 else
+                        ("rho", *VELOCITIES))
+            fluxes = []
+            for k, lev in enumerate(self.levels):
+                out = transport_sweep(lev, axis, dt)
+                fluxes.append(boundary_fluxes(self.levels, k, axis))
+                if k == 0:
+                    self.mass_outflow += out * (2.0 if self.mirror else 1.0)
+            reflux(self.levels, fluxes, axis, dt, self.boundaries)
+        restrict(self.levels)
+        fill_ghosts(self.levels, self.boundaries)
+        self.t += dt
+        self.dt = dt
+        self.steps += 1
+        self._solve_gravity()
+        self.rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
+        if self.steps % JEANS_CHECK_EVERY == 0:
+            self._check_jeans()
+        return sum(lev.cells for lev in self.levels)
+
+    # --- Jeans guard --------------------------------------------------------------------
+    def _check_jeans(self) -> dict[str, float]:
+        """Jeans numbers of every level (cells not covered by a finer level); records the
+        first time J > eta_p without heating."""
+        out: dict[str, float] = {}
+        n_heated = 0
+        j_eff = 0.0
+        for k, lev in enumerate(self.levels):
+            lo, hi = lev.bounds()
+            j0, j1, nh = jeans_statistics(lev.rho, self.weights[k], self.eos, self.heat[k],
+                                          self.g_const, lev.dx, lo, hi)
+            out[f"jeans_max_level_{k}"] = float(j0)
+            j_eff = max(j_eff, float(j1))
+            n_heated += int(nh)
+            if j0 > self.heating_eta and self.jeans_alarm is None:
+                rho = np.where(self.weights[k] > 0, lev.active("rho"), 0.0)
+                idx = np.unravel_index(int(np.argmax(rho)), rho.shape)
+                pos = [float(lev.geometry.centres(a)[idx[a]]) for a in range(3)]
+                self.jeans_alarm = {"t": self.t, "t_tff": self.t / self.t_unit, "level": k,
+                                    "J": float(j0), "position_cm": pos}
+                self._report(
+                    f"Jeans number J = {j0:.3f} > eta_p = {self.heating_eta:.2f} without "
+                    f"heating on level {k} at t/t_ff = {self.t / self.t_unit:.4f}, x = "
+                    f"({pos[0]:.3e}, {pos[1]:.3e}, {pos[2]:.3e}) cm"
+                    + ("" if self.heating else " (heating is off: unresolved)"))
+        out["jeans_eff_max"] = j_eff
+        out["n_heated"] = float(n_heated)
+        self._jeans = out
+        return out
+
+    def attach_log(self, sink: Callable[[str], None]) -> None:
+        """Send the gravity solver's statistics (KSP/PC, iterations, residual per level) to
+        ``sink`` at every output, e.g. ``RunWriter.log``.  The Jeans guard's reports come
+        through :meth:`events`."""
+        self.log_sink = sink
+
+    def _report(self, message: str) -> None:
+        log.info(message)
+        self._events.append(message)
+
+    def events(self) -> list[str]:
+        """Reports since the last call (the Jeans guard); the driver prints and logs them."""
+        out, self._events = self._events, []
+        return out
+
+    FIELDS = ("rho", "vx", "vy", "vz", "phi")
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        """Every field of every level (ghosts included), the counters and the Poisson
+        solver's warm start, so that a restored run continues bit for bit."""
+        out: dict[str, Any] = {"t": self.t, "steps": self.steps, "dt": self.dt,
+                               "mass_outflow": self.mass_outflow, "rho_max": self.rho_max,
+                               "jeans_alarm": json.dumps(self.jeans_alarm),
+                               "jeans": json.dumps(self._jeans)}
+        for k, lev in enumerate(self.levels):
+            for name in self.FIELDS:
+                out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
+        if self.poisson is not None:
+            for k, x in enumerate(self.poisson.warm_start_state()):
+                out[f"poisson_x_{k}"] = x
+        return out
+
+    def restore_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`checkpoint_state`."""
+        self.t = float(state["t"])
+        self.steps = int(state["steps"])
+        self.dt = float(state["dt"])
+        self.mass_outflow = float(state["mass_outflow"])
+        self.rho_max = float(state["rho_max"])
+        self.jeans_alarm = json.loads(state["jeans_alarm"])
+        self._jeans = json.loads(state["jeans"])
+        for k, lev in enumerate(self.levels):
+            for name in self.FIELDS:
+                getattr(lev, name)[...] = state[f"level_{k}_{name}"]
+        if self.poisson is not None:
+            self.poisson.restore_warm_start(
+                [state[f"poisson_x_{k}"] for k in range(len(self.levels))])
+
+    def _log_gravity_stats(self) -> None:
+        if self.gravity_stats is None or self.log_sink is None:
+            return
+        stats = self.gravity_stats() or []
+        if isinstance(stats, dict):
+            stats = [stats]
+        parts = [f"L{k}: {st.get('ksp_type')}/{st.get('pc_type')} its={st.get('iterations')} "
+                 f"rel_res={st.get('rel_residual', float('nan')):.1e}"
+                 for k, st in enumerate(stats) if st]
+        if parts:
+            self.log_sink("gravity " + "; ".join(parts))
+
+    # --- protocol -----------------------------------------------------------------------
+    def resolution(self) -> str:
+        """e.g. 'base=64,levels=2'."""
+        return f"base={self.levels[0].n[0]},levels={len(self.levels) - 1}"
+
+    def series_attrs(self) -> dict[str, Any]:
+        """Grid layout and method parameters for series.nc."""
+        return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].n[0],
+                "finest_dx": self.levels[-1].dx, "heating": int(self.heating),
+                "heating_eta": self.heating_eta, "viscosity": self.viscosity}
+
+    def diagnostics(self) -> dict[str, float]:
+        """Every series variable (cgs) plus per-level masses, Jeans numbers and outflow."""
+        d = hierarchy_diagnostics(self.levels, self.weights, self.eos, self.mirror)
+        d.update(self._check_jeans())
+        d["mass_outflow"] = self.mass_outflow
+        d["cfl_dt"] = self.dt
+        self.rho_max = d["rho_max"]
+        self._log_gravity_stats()
+        return d
+
+    def progress(self) -> dict[str, Any]:
+        """Extra progress fields: dt, Jeans alarm."""
+        out: dict[str, Any] = {"dt": f"{self.dt:.3e}"}
+        if self._jeans:
+            j0 = max(v for k, v in self._jeans.items() if k.startswith("jeans_max"))
+            out["J0max"] = f"{j0:.3f}"
+        if self.jeans_alarm is not None:
+            out["J>eta"] = f"t/t_ff={self.jeans_alarm['t_tff']:.4f}@L{self.jeans_alarm['level']}"
+        if self.gravity_stats is not None:
+            stats = self.gravity_stats() or []
+            if isinstance(stats, dict):
+                stats = [stats]
+            its = [str(st.get("iterations", "?")) for st in stats if st]
+            if its:
+                out["ksp_its"] = "/".join(its)
+        return out
+
+    def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
+        """HDF5 snapshot (grid.snapshot)."""
+        from .snapshot import write_snapshot
+
+        root = {"case": self.case, "solver": self.name, "resolution": self.resolution(),
+                "t": self.t, "units": "cgs", "mirror_z": int(self.mirror), **attrs}
+        write_snapshot(path, self.levels, root)
+
+
+def _make_gravity(spec: CaseSpec, petsc_options: str | None):
+    """NestedPoisson.solve and its stats getter, or (None, None) when it is not available."""
+    try:
+        from .poisson import NestedPoisson
+    except ImportError as exc:  # petsc4py or the module missing
+        log.warning("grid gravity is off: %s", exc)
+        return None, None
+    solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options)
+    return solver, lambda: getattr(solver, "last_stats", {})
+
+
+def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
+                 gravity: bool = True, storage: str | None = None) -> GridSimulation:
+    """The grid solver for a case spec (cgs), gravity from grid.poisson unless disabled.
+
+    ``storage``: "dmda" (fields in PETSc DMDA vectors; default when petsc4py is there)
+    or "numpy".
+    """
+    g = spec.grid
+    storage = default_storage() if storage is None else storage
+    levels = levels_from_fields(make_grid_levels(spec), ScratchPool(), storage=storage)
+    z_lower = "reflect" if g.mirror_z else "outflow"
+    poisson, stats = _make_gravity(spec, petsc_options) if gravity else (None, None)
+    solve = poisson.solve if poisson is not None else None
+    sim = GridSimulation(
+        levels, eos_params(spec), courant=g.courant, viscosity=g.viscosity,
+        heating=g.heating, heating_eta=g.heating_eta,
+        boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
+        gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name)
+    sim.rho0 = rho0(spec)
+    sim.poisson = poisson
+    return sim

@@ -1,0 +1,78 @@
+"""Pressure-free collapse of a uniform sphere on the nested grid (case uniform_collapse).
+
+Analytic solution (homologous free fall): rho_c = rho0 / cos^6(beta) with
+t / t_ff = (2/pi) (beta + sin(beta) cos(beta)), t_ff = sqrt(3 pi / (32 G rho0)).
+The grid rho_cen(t) must follow it within 10% up to rho_cen = 30 rho0 (t = 0.913 t_ff).
+CI runs a reduced hierarchy (base 32^3, one 4x subgrid of 32^3, mirror_z); the slow test
+runs the case as defined (base 64^3 + two subgrids).  Outputs every 0.05 t_ff and at
+t(rho_c = 30 rho0) = 0.913 t_ff.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+pytest.importorskip("petsc4py")
+
+from cases.derived import free_fall_time, rho0  # noqa: E402
+from cases.spec import load_case  # noqa: E402
+from grid import build_solver  # noqa: E402
+
+RHO_LIMIT = 30.0
+
+
+def free_fall_density(t_over_tff: float) -> float:
+    """rho_c / rho0 of the homologous pressure-free collapse at t / t_ff."""
+    if t_over_tff <= 0:
+        return 1.0
+    beta = brentq(lambda b: 2 / math.pi * (b + math.sin(b) * math.cos(b)) - t_over_tff,
+                  0.0, math.pi / 2)
+    return math.cos(beta) ** -6
+
+
+def test_free_fall_solution_limits():
+    assert free_fall_density(0.0) == 1.0
+    # early times: r = R (1 - 2 pi G rho0 t^2 / 3), rho/rho0 = 1 + (6 pi^2 / 32) (t/t_ff)^2
+    tau = 0.01
+    assert free_fall_density(tau) - 1.0 == pytest.approx(6 * math.pi**2 / 32 * tau**2, rel=1e-3)
+    assert free_fall_density(0.99) > 1e3
+
+
+def collapse_errors(overrides):
+    spec = load_case("uniform_collapse", overrides)
+    sim = build_solver(spec)
+    assert sim.gravity is not None
+    r0 = rho0(spec)
+    t_ff = free_fall_time(r0)  # the analytic solution's own time unit
+    beta = math.acos(RHO_LIMIT ** (-1.0 / 6.0))
+    t_limit = 2 / math.pi * (beta + math.sin(beta) * math.cos(beta))  # rho_c = 30 rho0
+    outputs = [*np.arange(0.05, t_limit, 0.05), t_limit]
+    worst = 0.0
+    rows = []
+    for t_out in outputs:
+        while sim.t < t_out * t_ff * (1 - 1e-12):
+            sim.step(t_out * t_ff)
+        d = sim.diagnostics()
+        ratio = d["rho_cen"] / r0
+        exact = free_fall_density(sim.t / t_ff)
+        rows.append((sim.t / t_ff, ratio, exact))
+        worst = max(worst, abs(ratio / exact - 1.0))
+    return worst, rows
+
+
+def test_uniform_collapse_reduced_hierarchy():
+    worst, rows = collapse_errors(["grid.base_cells=32", "grid.levels=1", "grid.sub_nx=32",
+                                   "grid.sub_ny=32", "grid.sub_nz=32", "grid.mirror_z=true"])
+    print("t/t_ff, rho_cen/rho0, exact:", np.round(rows, 3).tolist())
+    assert worst < 0.10
+
+
+@pytest.mark.slow
+def test_uniform_collapse_case():
+    worst, rows = collapse_errors([])
+    print("t/t_ff, rho_cen/rho0, exact:", np.round(rows, 3).tolist())
+    assert worst < 0.10

@@ -1,0 +1,171 @@
+"""Nested-grid coupling: rest stays rest, linear fields prolong exactly, mirror = full domain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cases.eos import eos_params
+from cases.geometry import level_geometries
+from cases.spec import load_case
+from grid import boundary_kernels as bk
+from grid.levels import ScratchPool, level_from_arrays
+from grid.simulation import GridSimulation
+
+SMALL = ["grid.base_cells=16", "grid.levels=2", "grid.sub_nx=16", "grid.sub_ny=16",
+         "grid.sub_nz=16", "grid.heating=false"]
+
+
+def small_spec(*extra):
+    return load_case("bb93", SMALL + list(extra))
+
+
+def hierarchy(spec, rho_fn, v_fn=None):
+    """Levels of ``spec`` with rho = rho_fn(x, y, z) and face velocities v_fn(axis, x, y, z)."""
+    pool = ScratchPool()
+    levels = []
+    for geo in level_geometries(spec):
+        c = [geo.centres(a) for a in range(3)]
+        x, y, z = np.meshgrid(*c, indexing="ij")
+        rho = rho_fn(x, y, z)
+        vs = []
+        for ax in range(3):
+            pos = [x, y, z]
+            pos[ax] = pos[ax] - 0.5 * geo.dx  # lower faces
+            vs.append(np.zeros(geo.shape) if v_fn is None else v_fn(ax, *pos))
+        levels.append(level_from_arrays(geo, rho, *vs, pool, parent=levels[-1] if levels else None))
+    return levels
+
+
+def make_sim(spec, levels):
+    bz = "reflect" if spec.grid.mirror_z else "outflow"
+    return GridSimulation(levels, eos_params(spec), courant=0.5, viscosity=0.1,
+                          boundaries=(("outflow", "outflow"), ("outflow", "outflow"),
+                                      (bz, "outflow")), g_const=0.0)
+
+
+def test_uniform_medium_stays_at_rest():
+    spec = small_spec()
+    rho0 = 3.8e-18
+    levels = hierarchy(spec, lambda x, y, z: np.full(x.shape, rho0))
+    sim = make_sim(spec, levels)
+    for _ in range(20):
+        sim.step(np.inf)
+    cs = spec.eos.cs
+    for lev in levels:
+        assert np.max(np.abs(lev.active("rho") / rho0 - 1.0)) < 1e-13
+        for name in ("vx", "vy", "vz"):
+            assert np.max(np.abs(lev.active(name))) < 1e-12 * cs
+
+
+def test_linear_field_prolongs_exactly():
+    """Limited linear interpolation reproduces a linear field in every child ghost."""
+    spec = small_spec()
+    a, b, c = 2.0, -1.0, 0.5
+    geos = level_geometries(spec)
+    scale = geos[0].dx
+
+    def field(x, y, z):
+        return 100.0 + (a * x + b * y + c * z) / scale
+
+    levels = hierarchy(spec, field, lambda ax, x, y, z: field(x, y, z))
+    for lev in levels[1:]:
+        for name, stag in (("rho", -1), ("vx", 0), ("vy", 1), ("vz", 2)):
+            arr = getattr(lev, name)
+            g = lev.ng
+            ghost = np.ones(arr.shape, bool)
+            ghost[g:-g, g:-g, g:-g] = False
+            arr[ghost] = 0.0
+            parent = getattr(levels[lev.geometry.index - 1], name)
+            bk.prolong_ghosts(parent, arr, stag, lev.ratio, lev.corner, lev.ng)
+            geo = lev.geometry
+            pos = [geo.origin[ax] + (np.arange(geo.shape[ax] + 2 * lev.ng) - lev.ng + 0.5)
+                   * geo.dx for ax in range(3)]
+            if stag >= 0:
+                pos[stag] = pos[stag] - 0.5 * geo.dx
+            x, y, z = np.meshgrid(*pos, indexing="ij")
+            assert np.allclose(arr[ghost], field(x, y, z)[ghost], rtol=1e-12, atol=1e-9)
+
+
+def _pulse(x, y, z, r0=5e16):
+    return 3.8e-18 * (1.0 + 2.0 * np.exp(-(x * x + y * y + z * z) / (0.3 * r0) ** 2))
+
+
+def _swirl(ax, x, y, z):
+    om = 7.2e-13
+    return [-om * y, om * x, np.zeros_like(z)][ax]
+
+
+@pytest.mark.parametrize("steps", [30])
+def test_mirror_matches_full_domain(steps):
+    """A z-symmetric rotating pulse: the mirror_z half equals the z >= 0 half of the full run.
+
+    Equal to round-off at first (1e-16); limiter switches amplify it to ~1e-10 in 30 steps.
+    """
+    full_spec = small_spec()
+    half_spec = small_spec("grid.mirror_z=true")
+    full = make_sim(full_spec, hierarchy(full_spec, _pulse, _swirl))
+    half = make_sim(half_spec, hierarchy(half_spec, _pulse, _swirl))
+    for _ in range(steps):
+        dt = full.time_step()
+        full.step(full.t + dt)
+        half.step(half.t + dt)
+    for lf, lh in zip(full.levels, half.levels):
+        nz = lh.n[2]
+        for name in ("rho", "vx", "vy"):
+            a = lf.active(name)[:, :, nz:]
+            b = lh.active(name)
+            assert np.max(np.abs(a - b)) <= 1e-8 * np.max(np.abs(a))
+        a = lf.active("vz")[:, :, nz:]
+        assert np.max(np.abs(a - lh.active("vz"))) <= 1e-8 * np.max(np.abs(lf.vz))
+    df, dh = full.diagnostics(), half.diagnostics()
+    for key in ("mass", "e_kin", "l_z", "rho_cen", "rho_max"):
+        assert dh[key] == pytest.approx(df[key], rel=1e-8)
+
+
+def test_pulse_mass_drift_is_small():
+    """A rotating pressure pulse crossing two level boundaries: with refluxing the total mass
+    (counted once, plus what left the box) is conserved to round-off (measured 2e-16 in 60
+    steps; 3.8e-6 without refluxing)."""
+    spec = small_spec()
+    sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
+    m0 = sim.diagnostics()["mass"]
+    for _ in range(60):
+        sim.step(np.inf)
+    d = sim.diagnostics()
+    drift = (d["mass"] + d["mass_outflow"]) / m0 - 1.0
+    print("relative mass drift", drift)
+    assert abs(drift) < 1e-12
+
+
+def test_dmda_storage_matches_numpy():
+    """Fields held in PETSc DMDA local vectors give the same evolution as plain arrays."""
+    pytest.importorskip("petsc4py")
+    from grid import build_solver
+
+    spec = small_spec()
+    sims = [build_solver(spec, gravity=False, storage=s) for s in ("numpy", "dmda")]
+    assert sims[1].levels[0].store is not None
+    for _ in range(6):
+        dt = sims[0].time_step()
+        for sim in sims:
+            sim.step(sim.t + dt)
+    for a, b in zip(sims[0].levels, sims[1].levels):
+        for name in ("rho", "vx", "vy", "vz"):
+            assert np.array_equal(a.active(name), b.active(name))
+
+
+def test_jeans_numbers_skip_covered_cells():
+    """A level's Jeans number is judged on the cells no finer level covers."""
+    from cases.derived import jeans_number
+
+    spec = small_spec()
+    sim = make_sim(spec, hierarchy(spec, _pulse))
+    sim.g_const = 6.674e-8
+    d = sim._check_jeans()
+    cs = spec.eos.cs
+    for k, (lev, w) in enumerate(zip(sim.levels, sim.weights)):
+        rho_uncovered = lev.active("rho")[w > 0].max()
+        assert d[f"jeans_max_level_{k}"] == pytest.approx(
+            jeans_number(lev.dx, rho_uncovered, cs), rel=1e-12)
+    assert sim.levels[0].active("rho").max() > sim.levels[0].active("rho")[sim.weights[0] > 0].max()
