@@ -14,9 +14,12 @@ test: setup
 test-slow: setup
 	$(PY) -m pytest -m slow
 
+DEMO_SET := --set sph.n_particles=10000 --set grid.levels=2 --set grid.mirror_z=true
+
 demo: setup
-	.venv/bin/sphgrid show bb93
-	.venv/bin/sphgrid plan bb93 --rho 1e-13
+	.venv/bin/sphgrid run bb93 --solver both $(DEMO_SET) --until 1.25 --out runs/demo --force
+	.venv/bin/sphgrid compare runs/demo/grid runs/demo/sph --out runs/demo/compare \
+	    --slice-times 1.0,1.1,1.2,1.25 --fragment-times 1.2,1.25
 
 lint: setup
 	.venv/bin/ruff check .

@@ -180,6 +180,23 @@ def check_diagnostics(diag: dict[str, float], t: float, step: int) -> None:
             raise NumericalFailure(key, "diagnostics", t, step, f"non-positive value {v}")
 
 
+def check_step(solver, dt_floor: float) -> None:
+    """After a step: the solver's own state check and the time-step floor [s].
+
+    ``solver.check_state()`` (optional) raises :class:`NumericalFailure` for a NaN,
+    an infinite or a negative density, naming the element; ``solver.dt_min``
+    (optional) is the smallest time step the solver needs now [s].
+    """
+    if hasattr(solver, "check_state"):
+        solver.check_state()
+    dt_min = getattr(solver, "dt_min", None)
+    if dt_min is not None and dt_min < dt_floor:
+        where = solver.dt_min_where() if hasattr(solver, "dt_min_where") else "the solver"
+        raise NumericalFailure("time step", where, solver.t, solver.steps,
+                               f"dt = {dt_min:.3e} s is below the floor time.dt_floor = "
+                               f"{dt_floor:.3e} s")
+
+
 def _snapshot_estimate(solver) -> int:
     """Bytes a snapshot will take: the solver's own estimate, else its checkpoint state."""
     if hasattr(solver, "snapshot_nbytes"):
@@ -233,6 +250,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     rho_crit = solver.series_attrs().get("rho_crit") if solver.name == "sph" else None
     crit_passed = bool(resume.get("rho_crit_passed", False)) if resume else False
     can_ck = _supports_checkpoints(solver)
+    dt_floor = spec.time.dt_floor * t_unit
     if not can_ck:
         writer.log("this solver does not write checkpoints")
 
@@ -270,6 +288,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                         path = checkpoint(k)
                         raise RunInterrupted(flag.signum, path)
                     prog.add(solver.step(t_target))
+                    check_step(solver, dt_floor)
                     rho_now = getattr(solver, "rho_max", None)
                     prog.maybe_print(solver.t, solver.steps, rho_now, solver.progress())
                     for event in (solver.events() if hasattr(solver, "events") else ()):

@@ -67,6 +67,8 @@ class Time:
                       min=0.0, min_open=True)
     t_ff_quoted: float = _f(1.0774e12, "s", "free-fall time quoted by the paper (time axis unit)",
                             min=0.0, min_open=True)
+    dt_floor: float = _f(1e-9, "t_ff", "smallest allowed time step; a run needing less stops",
+                         min=0.0, min_open=True)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,9 @@ from .fields import Window, read_levels, read_particles, sample_levels, snapshot
 from .fragment_kernels import deposit_sph  # noqa: E402
 from .report import run_label, snapshot_near  # noqa: E402
 
+#: Spacing of the density contours of the slice panels [dex].
+CONTOUR_STEP_DEX = 0.25
+
 SOLVER_STYLE = {"grid": dict(color="k", lw=2.0), "sph": dict(lw=1.3)}
 
 
@@ -118,8 +121,7 @@ def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: floa
         for c, t in enumerate(times):
             ax = axes[r, c]
             ax.set_aspect("equal")
-            ax.set_xticks([])
-            ax.set_yticks([])
+            ax.tick_params(labelsize=6, labelbottom=r == nr - 1, labelleft=c == 0)
             snap = snapshot_near(run, t)
             if c == 0:
                 ax.set_ylabel(run_label(run), fontsize=8)
@@ -134,9 +136,14 @@ def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: floa
             lr = np.log10(np.maximum(rho, 1e-30))
             lo = np.floor(np.nanmin(lr[np.isfinite(lr) & (rho > 0)]) * 2) / 2 if np.any(
                 rho > 0) else -20
-            levels = np.arange(max(lo, np.nanmax(lr) - 4.0), np.nanmax(lr) + 0.01, 0.5)
+            levels = np.arange(max(lo, np.nanmax(lr) - 4.0), np.nanmax(lr) + 0.01,
+                               CONTOUR_STEP_DEX)
+            ax.imshow(lr.T, origin="lower", cmap="Greys", alpha=0.35,
+                      extent=(x[0] / au, x[-1] / au, y[0] / au, y[-1] / au),
+                      vmin=levels[0] if levels.size else None)
             if levels.size >= 2:
-                ax.contour(x / au, y / au, lr.T, levels=levels, colors="k", linewidths=0.5)
+                ax.contour(x / au, y / au, lr.T, levels=levels, colors="k", linewidths=0.5,
+                           negative_linestyles="solid")
             if np.any(heavy):
                 ax.contour(x / au, y / au, heavy.T.astype(float), levels=[0.5], colors="r",
                            linewidths=2.0)
@@ -145,10 +152,10 @@ def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: floa
             if np.any(np.nan_to_num(speed) > 0):
                 ax.quiver(x[::s] / au, y[::s] / au, vx[::s, ::s].T, vy[::s, ::s].T, scale=None,
                           width=0.004, color="0.4")
-    fig.text(0.5, 0.005, "x, y [AU]; contours every 0.5 dex in density; red: "
+    fig.text(0.5, 0.005, f"x, y [AU]; contours every {CONTOUR_STEP_DEX} dex in density; red: "
              "rho > rho_crit (SPH) or J > heating_eta without heating (grid)",
              ha="center", fontsize=7)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=130)
     plt.close(fig)

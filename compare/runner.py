@@ -72,7 +72,11 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
                              "--resume to continue it")
     options = {"petsc_options": petsc_options} if solver == "grid" and petsc_options else {}
     t0 = time.perf_counter()
-    sim, writer, driver = _open_run(module, spec, solver, Path(out), force, resume, options)
+    try:
+        sim, writer, driver = _open_run(module, spec, solver, Path(out), force, resume, options)
+    except NumericalFailure as exc:  # the initial state cannot be set up (e.g. gravity)
+        print(f"sphgrid: {solver} run failed before its first step: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     setup_s = time.perf_counter() - t0
     writer.log(f"set-up (initial conditions, compilation) {setup_s:.1f} s")
     if hasattr(sim, "attach_log"):

@@ -438,9 +438,14 @@ class NestedPoisson:
         self.codes = boundary_codes(periodic=self.periodic, mirror_z=self.mirror_z)
         self.prefix = prefix
         self._inserted = self._insert_options(_parse_options(options))
-        self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
-                                    coarse_operator=coarse_operator)
-                       for g in geometries]
+        try:
+            self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
+                                        coarse_operator=coarse_operator)
+                           for g in geometries]
+        finally:
+            # the KSPs read the options once, at set-up: remove them at once so that they
+            # cannot reach a later solver in the same process
+            self._remove_options()
         self.last_stats: list[dict] = [{} for _ in geometries]
         self.boundary_faces: list[tuple] = [() for _ in geometries]
         self.phi: list[np.ndarray | None] = [None for _ in geometries]
@@ -499,7 +504,10 @@ class NestedPoisson:
                 rho = rho - rho.mean()
             faces = self.boundary_values(lv, rho)
             rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * geom.dx**2, faces, self.codes)
-            phi, stats = self.levels[lv].solve(rhs)
+            try:
+                phi, stats = self.levels[lv].solve(rhs)
+            except PoissonError as exc:
+                raise PoissonError(f"level {lv}: {exc}") from None
             stats["level"] = lv
             self.phi[lv] = phi
             self.boundary_faces[lv] = faces
@@ -558,6 +566,9 @@ class NestedPoisson:
         for lev in self.levels:
             lev.destroy()
         self.levels = []
+        self._remove_options()
+
+    def _remove_options(self) -> None:
         opts = PETSc.Options()
         for name in self._inserted:
             opts.delValue(name)

@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from cases.derived import rho0
+from cases.driver import NumericalFailure
 from cases.eos import eos_params
 from cases.geometry import level_geometries
 from cases.ic_grid import make_grid_levels
@@ -50,6 +51,11 @@ from .levels import (
 from .timestep import inverse_time_step
 
 log = logging.getLogger("sphgrid.grid")
+
+try:  # the multigrid solver needs petsc4py; without it the grid runs without gravity
+    from .poisson import PoissonError
+except ImportError:  # pragma: no cover - depends on the installation
+    PoissonError = ()  # nothing to catch: no Poisson solve can fail
 
 #: Below this many cells per level the kernels run on one thread: launching the thread
 #: team costs more than the loop (milliseconds on a loaded machine).
@@ -280,7 +286,12 @@ class GridSimulation:
     def _solve_gravity(self) -> None:
         if self.gravity is None:
             return
-        phis = self.gravity([np.ascontiguousarray(lev.active("rho")) for lev in self.levels])
+        try:
+            phis = self.gravity([np.ascontiguousarray(lev.active("rho"))
+                                 for lev in self.levels])
+        except PoissonError as exc:
+            where, _, detail = str(exc).partition(": ")
+            raise NumericalFailure("Poisson solve", where, self.t, self.steps, detail) from None
         for lev, phi in zip(self.levels, phis):
             lev.active("phi")[...] = phi
         fill_ghosts(self.levels, self.boundaries, names=("phi",))
@@ -327,6 +338,28 @@ class GridSimulation:
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
+
+    @property
+    def dt_min(self) -> float:
+        """The last (global) time step [s]; the driver compares it with time.dt_floor."""
+        return self.dt if self.steps else math.inf
+
+    def dt_min_where(self) -> str:
+        """Where the time step is set (one global step over all levels)."""
+        return f"the global step of all {len(self.levels)} levels"
+
+    def check_state(self) -> None:
+        """Raise NumericalFailure at the first NaN, infinite or non-positive density."""
+        for k, lev in enumerate(self.levels):
+            rho = lev.active("rho")
+            bad = ~(rho > 0) | ~np.isfinite(rho)
+            if bad.any():
+                idx = np.unravel_index(int(np.argmax(bad)), rho.shape)
+                pos = [float(lev.geometry.centres(a)[idx[a]]) for a in range(3)]
+                raise NumericalFailure(
+                    "density", f"level {k} cell {tuple(int(i) for i in idx)} at x = "
+                    f"({pos[0]:.3e}, {pos[1]:.3e}, {pos[2]:.3e}) cm", self.t, self.steps,
+                    f"rho = {rho[idx]}")
 
     # --- Jeans guard --------------------------------------------------------------------
     def _check_jeans(self) -> dict[str, float]:

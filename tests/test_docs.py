@@ -33,3 +33,13 @@ def test_every_command_and_option_is_documented():
 def test_every_case_key_is_documented():
     text = (ROOT / "docs" / "cases.md").read_text()
     assert [k for k in all_keys() if f"`{k}`" not in text] == []
+
+
+def test_case_key_tables_are_current():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("cases_doc", ROOT / "tools" / "cases_doc.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = (ROOT / "docs" / "cases.md").read_text()
+    assert mod.key_tables() in text, "run: python tools/cases_doc.py"
