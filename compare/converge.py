@@ -92,7 +92,7 @@ def run_study(case: str, jobs: list[Job], until: float, workers: int,
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(_run_job, case, j, until, threads): j for j in todo}
         for j in todo:
-            print(f"converge: {j.solver} {j.label}: started -> {j.folder}", file=stream)
+            print(f"converge: {j.solver} {j.label}: queued -> {j.folder}", file=stream)
         for fut in as_completed(futures):
             j = futures[fut]
             try:
