@@ -261,6 +261,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
         nonlocal ck_index, last_ck_wall
         if not can_ck:
             return None
+        writer.flush()  # the series on disk must reach the checkpoint's time
         driver = {"t": solver.t, "steps": solver.steps, "wall_s": elapsed(),
                   "snap_index": snap_index, "next_snap": next_snap, "next_output": next_output,
                   "checkpoint_index": ck_index, "rho_crit_passed": crit_passed,

@@ -19,6 +19,7 @@ half-written file.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import shutil
@@ -50,6 +51,8 @@ SERIES_VARIABLES: dict[str, str] = {
 REQUIRED_ATTRS = ("case", "solver", "resolution")
 SOLVERS = ("sph", "grid")
 STATES = ("running", "complete", "failed", "interrupted")
+#: Wall-clock seconds between rewrites of series.nc during a run.
+FLUSH_INTERVAL_S = 10.0
 
 
 class RunFolderError(RuntimeError):
@@ -202,6 +205,7 @@ class RunWriter:
         self.resolution = resolution
         self.attrs = dict(attrs or {})
         self.rows: list[dict[str, float]] = []
+        self._last_flush = -math.inf
         self.previous_status: dict[str, Any] = {}
         self.provenance = provenance(command)
         meta = {"run": {"solver": solver, "case": spec.name, "resolution": resolution,
@@ -240,6 +244,7 @@ class RunWriter:
         self.resolution = meta["run"]["resolution"]
         self.provenance = meta["run"]
         self.rows = []
+        self._last_flush = -math.inf
         with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
             self.attrs = {k: v for k, v in ds.attrs.items()
                           if k not in ("case", "solver", "resolution", "t_ff_quoted")}
@@ -282,15 +287,21 @@ class RunWriter:
                 **(extra or {})}
         atomic_write_bytes(self.path / "status.json", json.dumps(data, indent=1).encode())
 
-    def append(self, row: dict[str, float], flush: bool = True) -> None:
-        """Add one series row (every required variable, cgs) and rewrite series.nc
-        (unless ``flush`` is false: then at the next flush or at :meth:`close`)."""
+    def append(self, row: dict[str, float], flush: bool | None = None) -> None:
+        """Add one series row (every required variable, cgs).
+
+        series.nc is rewritten when ``flush`` is true, not when it is false, and by
+        default when :data:`FLUSH_INTERVAL_S` of wall time have passed since the last
+        write (a rewrite costs ~0.1-0.2 s); :meth:`flush` and :meth:`close` write it too.
+        """
         missing = [k for k in SERIES_VARIABLES if k not in row]
         if missing:
             raise ValueError(f"series row lacks {missing}")
         if self.rows and row["t"] <= self.rows[-1]["t"]:
             raise ValueError("series times must increase")
         self.rows.append({k: float(v) for k, v in row.items()})
+        if flush is None:
+            flush = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
         if flush:
             self.flush()
 
@@ -318,6 +329,7 @@ class RunWriter:
         try:
             ds.to_netcdf(tmp, engine="h5netcdf")
             os.replace(tmp, self.path / "series.nc")
+            self._last_flush = time.monotonic()
         except (OSError, RuntimeError) as exc:
             tmp.unlink(missing_ok=True)
             raise storage_error(self.path / "series.nc", exc) from None

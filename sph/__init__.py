@@ -1,5 +1,14 @@
 """SPH solver: grad-h SPH with octree self-gravity and block time steps."""
 
-from .simulation import SphSolver, build_solver
+import os
+
+# Idle OpenMP workers sleep instead of spinning.  A substep with few active
+# particles opens many short parallel regions; with spinning workers on a
+# machine shared with other processes each region waits for a descheduled
+# spinner (measured 7.7 ms per empty region on two loaded cores, 10 us passive).
+# Read when numba's OpenMP layer starts, i.e. at the first parallel call.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from .simulation import SphSolver, build_solver  # noqa: E402
 
 __all__ = ["SphSolver", "build_solver"]

@@ -88,9 +88,27 @@ class BlockStepper:
         self.substeps = 0
         self.updates = 0
         self.last_dt_top = 0.0
+        # the open top-level step (begin_top): start time, tick reached, ticks, tick length
+        self.in_flight = False
+        self.t0 = 0.0
+        self.now = 0
+        self.total = 0
+        self.tick = 0.0
+        self.dt_top = 0.0
 
     def top_step(self, dt_cap: float) -> int:
         """One top-level step of length ``min(max dt_req, dt_cap)``; returns particle updates."""
+        self.begin_top(dt_cap)
+        updates = 0
+        while self.in_flight:
+            updates += self.substep()
+        return updates
+
+    def begin_top(self, dt_cap: float) -> None:
+        """Open a top-level step of length ``min(max dt_req, dt_cap)`` at a synchronised state.
+
+        Sets the bins and the first half kicks; :meth:`substep` then advances it.
+        """
         s = self.state
         nb = self.max_bins
         # one bin = a shared (global) step: the shortest requested step
@@ -105,31 +123,65 @@ class BlockStepper:
         s.t_start[:] = 0
         s.t_end[:] = np.left_shift(1, nb - 1 - b)
         s.vel_half[:] = s.vel + s.acc * (0.5 * tick * s.t_end)[:, None]
-        t0 = s.t
-        now = 0
-        updates = 0
-        while now < total:
-            nxt = int(s.t_end.min())
-            s.pos += s.vel_half * ((nxt - now) * tick)
-            now = nxt
-            s.t = t0 + now * tick if now < total else t0 + dt_top
-            active = np.flatnonzero(s.t_end == now).astype(np.int64)
-            length = s.t_end - s.t_start
-            lag = ((now - s.t_start) - 0.5 * length) * tick
-            s.vel_pred[:] = s.vel_half + s.acc * lag[:, None]
-            dt_req, nbrs = self.accelerations(active)
-            la = length[active]
-            s.vel[active] = s.vel_half[active] + s.acc[active] * (0.5 * tick * la)[:, None]
-            self.dt_req[active] = dt_req[active]
-            updates += active.size
-            self.substeps += 1
-            if now >= total:
-                break
-            self._new_bins(active, now, tick, dt_top, nbrs)
-        self.updates += updates
+        self.t0 = s.t
+        self.now = 0
+        self.total = total
+        self.tick = tick
+        self.dt_top = dt_top
         self.last_dt_top = dt_top
-        self.nbrs = nbrs
-        return updates
+        self.in_flight = True
+
+    def next_time(self) -> float:
+        """Time at which the next substep of the open top-level step ends."""
+        nxt = int(self.state.t_end.min())
+        return self.t0 + nxt * self.tick if nxt < self.total else self.t0 + self.dt_top
+
+    def substep(self) -> int:
+        """Drift to the next substep, update its active particles; returns their number.
+
+        Closes the top-level step (``in_flight`` False) after its last substep.
+        """
+        s = self.state
+        tick = self.tick
+        nxt = int(s.t_end.min())
+        s.pos += s.vel_half * ((nxt - self.now) * tick)
+        now = self.now = nxt
+        done = now >= self.total
+        s.t = self.t0 + now * tick if not done else self.t0 + self.dt_top
+        active = np.flatnonzero(s.t_end == now).astype(np.int64)
+        length = s.t_end - s.t_start
+        lag = ((now - s.t_start) - 0.5 * length) * tick
+        s.vel_pred[:] = s.vel_half + s.acc * lag[:, None]
+        dt_req, nbrs = self.accelerations(active)
+        la = length[active]
+        s.vel[active] = s.vel_half[active] + s.acc[active] * (0.5 * tick * la)[:, None]
+        self.dt_req[active] = dt_req[active]
+        self.updates += active.size
+        self.substeps += 1
+        if done:
+            self.in_flight = False
+            self.nbrs = nbrs
+        else:
+            self._new_bins(active, now, tick, self.dt_top, nbrs)
+        return int(active.size)
+
+    def predicted(self, t: float):
+        """Positions and velocities of every particle predicted to time ``t``.
+
+        ``t`` lies between the last substep (``state.t``) and the next one:
+        ``x = x + v_half (t - state.t)`` and ``v = v_half + a (t - t_mid)``
+        with ``t_mid`` the middle of each particle's step (the state itself
+        is left unchanged).
+        """
+        s = self.state
+        dt = t - s.t
+        if not self.in_flight or dt == 0.0:
+            return s.pos, s.vel
+        length = s.t_end - s.t_start
+        t_mid = self.t0 + (s.t_start + 0.5 * length) * self.tick
+        pos = s.pos + s.vel_half * dt
+        vel = s.vel_half + s.acc * (t - t_mid)[:, None]
+        return pos, vel
 
     def _limit_at_sync(self, b):
         """Raise bins so that no particle's step exceeds 4x a neighbour's (at a sync point)."""

@@ -60,27 +60,60 @@ def _group_candidates(a0, a1, targets, pos, radius, symmetric, next_node, is_lea
     return n
 
 
-@njit(cache=True, inline="always")
-def _scan_candidates(i, pos, radius, symmetric, src_pos, src_h, order, start, count, leaves,
-                     n_leaves, out, offset):
-    """Neighbours of target ``i`` among the candidate leaves; fill ``out`` unless empty."""
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    zi = pos[i, 2]
-    ri = radius[i]
-    fill = out.shape[0] > 0
+@njit(cache=True)
+def _gather_candidates(leaves, n_leaves, start, count, src_pos, src_h, order, symmetric):
+    """Particles of the candidate leaves in contiguous rows.
+
+    Returns
+    -------
+    rows : (4, n) float64
+        x, y, z and the source reach ``2 h_j`` (0 in gather mode).
+    idx : (n,) int64
+        Particle index (numbering of ``build_tree``) of each column.
+    """
     n = 0
+    for c in range(n_leaves):
+        n += count[leaves[c]]
+    rows = np.empty((4, n))
+    idx = np.empty(n, dtype=np.int64)
+    w = 0
     for c in range(n_leaves):
         k = leaves[c]
         for jj in range(start[k], start[k] + count[k]):
-            rx = xi - src_pos[jj, 0]
-            ry = yi - src_pos[jj, 1]
-            rz = zi - src_pos[jj, 2]
-            lim = max(ri, 2.0 * src_h[jj]) if symmetric else ri
-            if rx * rx + ry * ry + rz * rz < lim * lim:
-                if fill:
-                    out[offset + n] = order[jj]
-                n += 1
+            rows[0, w] = src_pos[jj, 0]
+            rows[1, w] = src_pos[jj, 1]
+            rows[2, w] = src_pos[jj, 2]
+            rows[3, w] = 2.0 * src_h[jj] if symmetric else 0.0
+            idx[w] = order[jj]
+            w += 1
+    return rows, idx
+
+
+@njit(cache=True, inline="always")
+def _count_within(xi, yi, zi, ri, x, y, z, reach):
+    """Number of columns with ``|x_i - x_j| < max(r_i, reach_j)`` (branch-free, vectorises)."""
+    n = 0
+    for c in range(x.shape[0]):
+        rx = xi - x[c]
+        ry = yi - y[c]
+        rz = zi - z[c]
+        lim = max(ri, reach[c])
+        n += rx * rx + ry * ry + rz * rz < lim * lim
+    return n
+
+
+@njit(cache=True, inline="always")
+def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset):
+    """Write the columns counted by :func:`_count_within` to ``out[offset:]`` in order."""
+    n = 0
+    for c in range(x.shape[0]):
+        rx = xi - x[c]
+        ry = yi - y[c]
+        rz = zi - z[c]
+        lim = max(ri, reach[c])
+        if rx * rx + ry * ry + rz * rz < lim * lim:
+            out[offset + n] = idx[c]
+            n += 1
     return n
 
 
@@ -112,16 +145,18 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
     m = targets.shape[0]
     n_nodes = start.shape[0]
     row_count = np.zeros(m, dtype=np.int64)
-    empty = np.empty(0, dtype=np.int64)
     n_groups = group_ptr.shape[0] - 1
+    # two passes (count, then fill at the prefix-sum offsets); each group gathers
+    # its candidate particles into contiguous rows shared by its members
     for g in prange(n_groups):
         leaves = np.empty(n_nodes, dtype=np.int64)
         nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
                                next_node, is_leaf, lo, hi, hmax, leaves)
+        rows, _ = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order, symmetric)
         for t in range(group_ptr[g], group_ptr[g + 1]):
-            row_count[row_of[t]] = _scan_candidates(targets[t], pos, radius, symmetric, src_pos,
-                                                    src_h, order, start, count, leaves, nl,
-                                                    empty, 0)
+            i = targets[t]
+            row_count[row_of[t]] = _count_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i],
+                                                 rows[0], rows[1], rows[2], rows[3])
     row_start = np.zeros(m, dtype=np.int64)
     total = 0
     for t in range(m):
@@ -132,7 +167,10 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
         leaves = np.empty(n_nodes, dtype=np.int64)
         nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
                                next_node, is_leaf, lo, hi, hmax, leaves)
+        rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order,
+                                       symmetric)
         for t in range(group_ptr[g], group_ptr[g + 1]):
-            _scan_candidates(targets[t], pos, radius, symmetric, src_pos, src_h, order, start,
-                             count, leaves, nl, nbr, row_start[row_of[t]])
+            i = targets[t]
+            _fill_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i], rows[0], rows[1], rows[2],
+                         rows[3], idx, nbr, row_start[row_of[t]])
     return row_start, row_count, nbr

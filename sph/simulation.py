@@ -4,7 +4,8 @@ One substep of :class:`SphSolver` for the active particles (all particles
 drifted to the current time):
 
 1. octree of all particles with h enlarged by ``density.SEARCH_FACTOR``
-   (``sph.tree``) and one symmetric search for the active particles
+   (``sph.tree``: built at the start of each top-level step, refitted to the
+   drifted positions in its substeps) and one symmetric search for the active particles
    (``sph.neighbours``): j with r_ij < 2 SEARCH_FACTOR max(h_i, h_j);
 2. h and rho of the active particles on those candidates (``sph.density``),
    then P and c_s (EOS); a particle whose h outgrows the search is searched
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from typing import Any
 
 import numba
@@ -31,6 +33,7 @@ from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from cases.derived import cloud_mass, critical_density
+from cases.driver import NumericalFailure
 from cases.eos import eos_params
 from cases.ic_particles import make_particles
 from cases.spec import CaseSpec
@@ -45,10 +48,10 @@ from .integrator import BlockState, BlockStepper
 from .neighbours import gather_neighbours, symmetric_neighbours
 from .softening import FORM_KERNEL_H, form_code
 from .timestep import requested_dt
-from .tree import build_tree
+from .tree import Tree, build_tree, refit_tree
 
 #: Active particles below which a substep runs on one thread.
-PARALLEL_MIN_ACTIVE = 2000
+PARALLEL_MIN_ACTIVE = 500
 
 
 @njit(cache=True, parallel=True)
@@ -164,12 +167,16 @@ class SphSolver:
         self.timing = {"tree_seconds": 0.0, "neighbours_seconds": 0.0, "density_seconds": 0.0,
                        "forces_seconds": 0.0, "gravity_seconds": 0.0}
         self.state = BlockState(pos=pos, vel=vel, acc=np.zeros((n, 3)))
+        # octree node layout of the open top-level step (None: build a new tree)
+        self.layout: Tree | None = None
         all_idx = np.arange(n, dtype=np.int64)
         dt_req, nbrs = self._accelerations(all_idx, vel_pred=vel)
         self.stepper = BlockStepper(self.state, self._accelerations, dt_req,
                                     s.max_bins if max_bins is None else max_bins,
                                     limiter=limiter, nbrs=nbrs)
         self.steps = 0
+        self.top_steps = 0
+        self.t_drift = 0.0
 
     # ---------------------------------------------------------------- physics
     def _gather(self, tree):
@@ -187,8 +194,8 @@ class SphSolver:
         """Fill ``state.acc[active]``; return (requested dt (N,), neighbour CSR).
 
         Substeps with fewer than PARALLEL_MIN_ACTIVE active particles run on one
-        thread: there the start-up of a parallel region (0.1-10 ms per region on
-        a loaded machine, measured) costs more than the loop itself.
+        thread: there the start-up of a parallel region (10-50 us with passive
+        OpenMP workers, see ``sph/__init__.py``) is a large part of each loop.
         """
         threads = numba.get_num_threads()
         if active.size < PARALLEL_MIN_ACTIVE and threads > 1:
@@ -209,7 +216,10 @@ class SphSolver:
         # density (gather within 2 SEARCH_FACTOR h_i) and the forces (2 max(h_i, h_j))
         # as long as no active h grows by more than SEARCH_FACTOR in the update.
         h_search = SEARCH_FACTOR * np.maximum(self.h, self.h_min)
-        tree = build_tree(pos, self.mass, h_search)
+        if self.layout is None:
+            tree = build_tree(pos, self.mass, h_search)
+        else:  # within a top-level step: the tree of its start, refitted
+            tree = refit_tree(self.layout, pos, self.mass, h_search)
         t1 = time.perf_counter()
         cand = self._symmetric(tree, active, h_search)
         t2 = time.perf_counter()
@@ -244,8 +254,8 @@ class SphSolver:
     # --------------------------------------------------------------- protocol
     @property
     def t(self) -> float:
-        """Current time [s]."""
-        return self.state.t * self.units.time
+        """Current time [s] (see :meth:`step`)."""
+        return self.t_code * self.units.time
 
     @property
     def rho_max(self) -> float:
@@ -286,28 +296,73 @@ class SphSolver:
             stp.nbrs = (start[order], count[order], inv[nbr])
 
     def step(self, t_stop: float) -> int:
-        """One top-level block step, never past ``t_stop`` [s]; returns particle updates."""
-        remaining = t_stop / self.units.time - self.state.t
-        if remaining <= 0.0:
+        """Advance towards ``t_stop`` [s]; returns particle updates.
+
+        ``steps`` counts the calls that advanced the solver, ``top_steps`` the
+        completed top-level steps.
+
+        Runs substeps of the open top-level step (opening a new one of length
+        up to ``dt_max`` at a synchronised state) until the top-level step ends
+        or its next substep lies beyond ``t_stop``.  In the latter case the
+        solver time becomes ``t_stop`` and :meth:`diagnostics` and
+        :meth:`write_snapshot` see the particles predicted to it
+        (:meth:`BlockStepper.predicted`); the block hierarchy is not touched.
+        """
+        stop = t_stop / self.units.time
+        if stop <= self.t_code:
             return 0
-        self.reorder()
-        updates = self.stepper.top_step(min(self.dt_max, remaining))
-        if remaining <= self.stepper.last_dt_top * (1.0 + 1e-12):
-            self.state.t = t_stop / self.units.time  # land exactly on t_stop
+        stp = self.stepper
+        if not stp.in_flight:
+            self.reorder()
+            self.layout = build_tree(self.state.pos, self.mass, self.h)
+            stp.begin_top(self.dt_max)
+        updates = 0
         self.steps += 1
+        while stp.next_time() <= stop * (1.0 + 1e-12):
+            updates += stp.substep()
+            if not stp.in_flight:
+                self.top_steps += 1
+                if abs(self.state.t - stop) <= 1e-12 * abs(stop):
+                    self.state.t = stop  # land exactly on t_stop
+                break
+        self.t_drift = stop if stp.in_flight else self.state.t
         return updates
 
+    @property
+    def t_code(self) -> float:
+        """Current time in code units: the last substep or the time predicted to."""
+        return max(self.state.t, self.t_drift)
+
+    @contextmanager
+    def _predicted_state(self):
+        """Within the block, ``state.pos`` and ``state.vel`` are predicted to :attr:`t`."""
+        st = self.state
+        pos, vel = st.pos, st.vel
+        st.pos, st.vel = self.stepper.predicted(self.t_code)
+        try:
+            yield
+        finally:
+            st.pos, st.vel = pos, vel
+
     def diagnostics(self) -> dict[str, float]:
-        """Series values (cgs) plus momentum, h range, mass above rho_crit, bins."""
-        return diag.solver_diagnostics(self)
+        """Series values (cgs) plus momentum, h range, mass above rho_crit, bins.
+
+        Positions and velocities are predicted to :attr:`t`; density, h and the
+        potential of a particle are those of its last update.
+        """
+        with self._predicted_state():
+            return diag.solver_diagnostics(self)
 
     def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
-        """GADGET/SWIFT-layout HDF5 snapshot (cgs) of the current state."""
-        snapshot.write_snapshot(self, path, attrs)
+        """GADGET/SWIFT-layout HDF5 snapshot (cgs) of the state predicted to :attr:`t`."""
+        with self._predicted_state():
+            snapshot.write_snapshot(self, path, attrs)
 
     SOLVER_FIELDS = ("mass", "h", "rho", "omega", "zeta", "press", "cs", "pot", "acc_grav",
                      "acc_hydro", "dt_courant", "dt_req", "ids")
     STATE_FIELDS = ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end")
+    STEPPER_OPEN = ("t0", "now", "total", "tick", "dt_top")
+    LAYOUT_FIELDS = ("order", "start", "count", "next_node", "is_leaf", "level", "origin")
 
     def checkpoint_state(self) -> dict[str, Any]:
         """Every array and counter of the solver, the block state and the stepper (code
@@ -324,6 +379,15 @@ class SphSolver:
         out["stepper_updates"] = int(stp.updates)
         out["stepper_last_dt_top"] = float(stp.last_dt_top)
         out["steps"] = int(self.steps)
+        out["t_drift"] = float(self.t_drift)
+        out["top_steps"] = int(self.top_steps)
+        out["stepper_in_flight"] = int(stp.in_flight)
+        for k in self.STEPPER_OPEN:
+            out[f"stepper_{k}"] = getattr(stp, k)
+        if self.layout is not None:
+            for k in self.LAYOUT_FIELDS:
+                out[f"layout_{k}"] = np.asarray(getattr(self.layout, k)).copy()
+            out["layout_size"] = float(self.layout.size)
         return out
 
     def restore_state(self, state: dict[str, Any]) -> None:
@@ -342,7 +406,32 @@ class SphSolver:
         stp.updates = int(state["stepper_updates"])
         stp.last_dt_top = float(state["stepper_last_dt_top"])
         self.steps = int(state["steps"])
+        # checkpoints without an open top-level step (older ones) restore as synchronised
+        self.t_drift = float(state.get("t_drift", st.t))
+        self.top_steps = int(state.get("top_steps", self.steps))
+        stp.in_flight = bool(state.get("stepper_in_flight", 0))
+        if stp.in_flight:
+            stp.t0, stp.now, stp.total, stp.tick, stp.dt_top = (
+                float(state["stepper_t0"]), int(state["stepper_now"]),
+                int(state["stepper_total"]), float(state["stepper_tick"]),
+                float(state["stepper_dt_top"]))
+        self.layout = self._restore_layout(state)
         self.n = self.mass.size
+
+    def _restore_layout(self, state: dict[str, Any]) -> Tree | None:
+        """The tree layout saved by :meth:`checkpoint_state` (node data refitted)."""
+        if "layout_order" not in state:
+            return None
+        parts = {k: np.ascontiguousarray(state[f"layout_{k}"]) for k in self.LAYOUT_FIELDS}
+        parts["is_leaf"] = parts["is_leaf"].astype(np.bool_)
+        n = parts["order"].size
+        nn = parts["start"].size
+        empty = {k: np.zeros(shape) for k, shape in (
+            ("pos", (n, 3)), ("mass", n), ("h", n), ("node_mass", nn), ("com", (nn, 3)),
+            ("quad", (nn, 6)), ("bmax", nn), ("lo", (nn, 3)), ("hi", (nn, 3)), ("hmax", nn),
+            ("cell", nn), ("delta", nn))}
+        skeleton = Tree(**parts, **empty, size=float(state["layout_size"]))
+        return refit_tree(skeleton, self.state.pos, self.mass, self.h)
 
     def rho_crit_report(self) -> str:
         """Where the densest particle is [cm] and the mass fraction above rho_crit."""
@@ -355,9 +444,23 @@ class SphSolver:
                 f"mass fraction above rho_crit {frac:.3e}")
 
     def progress(self) -> dict[str, Any]:
-        """Bins in use and the number of substeps."""
+        """Bins in use, the number of substeps and of completed top-level steps."""
         return {"bins": int(np.unique(self.state.bins).size),
-                "substeps": self.stepper.substeps}
+                "substeps": self.stepper.substeps, "top_steps": self.top_steps}
+
+    def check_state(self) -> None:
+        """Raise ``NumericalFailure`` for a non-finite or non-positive density or a
+        non-finite position, naming the first such particle (by its ``ids``)."""
+        bad = ~(np.isfinite(self.rho) & (self.rho > 0.0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise NumericalFailure("density", f"particle {int(self.ids[i])}", self.t, self.steps,
+                                   f"rho = {self.rho[i] * self.units.density:.6g} g/cm^3")
+        bad = ~np.isfinite(self.state.pos).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise NumericalFailure("position", f"particle {int(self.ids[i])}", self.t,
+                                   self.steps, f"x = {self.state.pos[i] * self.units.length}")
 
 
 def build_solver(spec: CaseSpec, **options: Any) -> SphSolver:

@@ -290,3 +290,136 @@ def gather_rows(src, order):
         for a in range(src.shape[1]):
             out[i, a] = src[order[i], a]
     return out
+
+
+@njit(cache=True)
+def refit_moments(pos, mass, h, start, count, next_node, is_leaf, level, origin, size):
+    """Node data of an existing layout for moved particles, bottom-up in O(N).
+
+    Leaves are summed over their particles as in :func:`node_moments`; an
+    internal node combines its children (mass, centre of mass, bounding box,
+    hmax exactly; second moments by the parallel-axis theorem).  ``bmax`` of an
+    internal node is the bound ``max_c (|com_c - com| + bmax_c)`` over its
+    children (at least the exact value, so acceptance stays safe).  Nodes are
+    visited in reverse depth-first order, children before parents.
+
+    Returns
+    -------
+    m, com, quad, bmax, lo, hi, hmax, cell, delta : as :func:`node_moments`
+    """
+    nn = start.shape[0]
+    m = np.zeros(nn)
+    com = np.zeros((nn, 3))
+    quad = np.zeros((nn, 6))
+    bmax = np.zeros(nn)
+    lo = np.zeros((nn, 3))
+    hi = np.zeros((nn, 3))
+    hmax = np.zeros(nn)
+    cell = np.zeros(nn)
+    delta = np.zeros(nn)
+    scale = (1 << KEY_BITS) / size
+    top = (1 << KEY_BITS) - 1
+    for k in range(nn - 1, -1, -1):
+        s = start[k]
+        if is_leaf[k]:
+            e = s + count[k]
+            mk = 0.0
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            hk = 0.0
+            for a in range(3):
+                lo[k, a] = pos[s, a]
+                hi[k, a] = pos[s, a]
+            for j in range(s, e):
+                mj = mass[j]
+                mk += mj
+                c0 += mj * pos[j, 0]
+                c1 += mj * pos[j, 1]
+                c2 += mj * pos[j, 2]
+                hk = max(hk, h[j])
+                for a in range(3):
+                    lo[k, a] = min(lo[k, a], pos[j, a])
+                    hi[k, a] = max(hi[k, a], pos[j, a])
+        else:
+            end = next_node[k]
+            mk = 0.0
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            hk = 0.0
+            c = k + 1
+            for a in range(3):
+                lo[k, a] = lo[c, a]
+                hi[k, a] = hi[c, a]
+            while c >= 0 and c != end:
+                mc = m[c]
+                mk += mc
+                c0 += mc * com[c, 0]
+                c1 += mc * com[c, 1]
+                c2 += mc * com[c, 2]
+                hk = max(hk, hmax[c])
+                for a in range(3):
+                    lo[k, a] = min(lo[k, a], lo[c, a])
+                    hi[k, a] = max(hi[k, a], hi[c, a])
+                c = next_node[c]
+        if mk > 0.0:
+            c0 /= mk
+            c1 /= mk
+            c2 /= mk
+        else:  # massless particles only: use the geometric centre
+            c0 = 0.5 * (lo[k, 0] + hi[k, 0])
+            c1 = 0.5 * (lo[k, 1] + hi[k, 1])
+            c2 = 0.5 * (lo[k, 2] + hi[k, 2])
+        com[k, 0] = c0
+        com[k, 1] = c1
+        com[k, 2] = c2
+        m[k] = mk
+        hmax[k] = hk
+        b2 = 0.0
+        b = 0.0
+        if is_leaf[k]:
+            for j in range(s, s + count[k]):
+                mj = mass[j]
+                dx = pos[j, 0] - c0
+                dy = pos[j, 1] - c1
+                dz = pos[j, 2] - c2
+                quad[k, 0] += mj * dx * dx
+                quad[k, 1] += mj * dy * dy
+                quad[k, 2] += mj * dz * dz
+                quad[k, 3] += mj * dx * dy
+                quad[k, 4] += mj * dx * dz
+                quad[k, 5] += mj * dy * dz
+                b2 = max(b2, dx * dx + dy * dy + dz * dz)
+            b = np.sqrt(b2)
+        else:
+            end = next_node[k]
+            c = k + 1
+            while c >= 0 and c != end:
+                mc = m[c]
+                dx = com[c, 0] - c0
+                dy = com[c, 1] - c1
+                dz = com[c, 2] - c2
+                quad[k, 0] += quad[c, 0] + mc * dx * dx
+                quad[k, 1] += quad[c, 1] + mc * dy * dy
+                quad[k, 2] += quad[c, 2] + mc * dz * dz
+                quad[k, 3] += quad[c, 3] + mc * dx * dy
+                quad[k, 4] += quad[c, 4] + mc * dx * dz
+                quad[k, 5] += quad[c, 5] + mc * dy * dz
+                b = max(b, np.sqrt(dx * dx + dy * dy + dz * dz) + bmax[c])
+                c = next_node[c]
+        bmax[k] = b
+        # the cube of the node from its first member's integer coordinates; a node whose
+        # members left that cube is given the side of its bounding box
+        shift = KEY_BITS - level[k]
+        side = size / (1 << level[k])
+        d2 = 0.0
+        ext = 0.0
+        for a in range(3):
+            ic = min(max(int((pos[s, a] - origin[a]) * scale), 0), top) >> shift
+            centre = origin[a] + (ic + 0.5) * side
+            d2 += (com[k, a] - centre) ** 2
+            ext = max(ext, hi[k, a] - lo[k, a])
+        cell[k] = max(side, ext)
+        delta[k] = np.sqrt(d2)
+    return m, com, quad, bmax, lo, hi, hmax, cell, delta

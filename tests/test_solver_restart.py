@@ -100,3 +100,92 @@ def test_sigterm_to_a_real_run(tmp_path, solver):
     assert p.returncode == 130, err
     t = series(out)["t_tff"].values
     np.testing.assert_allclose(np.diff(t), 0.02, rtol=1e-9, atol=1e-12)
+
+
+class FaultyModule:
+    """A solver package whose solver is real but gets a fault forced into it."""
+
+    def __init__(self, solver, fault, after_steps):
+        self.mod = module(solver)
+        self.fault = fault
+        self.after = after_steps
+
+    def build_solver(self, spec, **options):
+        sim = self.mod.build_solver(spec, **options)
+        real_step = sim.step
+
+        def step(t_stop):
+            n = real_step(t_stop)
+            if sim.steps == self.after:
+                self.fault(sim)
+            return n
+
+        sim.step = step
+        return sim
+
+
+def nan_density(sim):
+    if sim.name == "grid":
+        sim.levels[-1].active("rho")[3, 4, 2] = np.nan
+    else:
+        sim.rho[17] = np.nan
+
+
+def negative_density(sim):
+    sim.levels[0].active("rho")[5, 5, 5] = -1e-20
+
+
+@pytest.mark.parametrize("solver, fault, words", [
+    ("grid", nan_density, ["density at level 1 cell (3, 4, 2)", "rho = nan"]),
+    ("grid", negative_density, ["density at level 0 cell (5, 5, 5)", "rho = -1e-20"]),
+    ("sph", nan_density, ["particle", "nan"]),
+])
+def test_forced_blow_up_stops_real_run(tmp_path, capsys, solver, fault, words):
+    case, overrides, until = CASES[solver]
+    spec = load_case(case, overrides)
+    out = tmp_path / "r"
+    code = run_case(FaultyModule(solver, fault, 3), spec, solver, out, until=until,
+                    quiet=True)
+    err = capsys.readouterr().err
+    assert code == 1
+    for w in words:
+        assert w in err, err
+    assert "step 3" in err and "t/t_ff" in err
+    assert (out / "failure.hdf5").exists()
+    assert newest_valid_checkpoint(out) is not None or series(out).sizes["time"] >= 1
+
+
+def test_poisson_failure_stops_grid_run(tmp_path, capsys):
+    case, overrides, until = CASES["grid"]
+    spec = load_case(case, overrides)
+    code = run_case(module("grid"), spec, "grid", tmp_path / "r", until=until, quiet=True,
+                    petsc_options="-ksp_max_it 1 -ksp_rtol 1e-14")
+    err = capsys.readouterr().err
+    assert code == 1 and "Poisson solve" in err and "diverged" in err.lower(), err
+
+
+def test_time_step_floor_stops_grid_run(tmp_path, capsys):
+    case, overrides, until = CASES["grid"]
+    spec = load_case(case, [*overrides, "time.dt_floor=0.05"])
+    code = run_case(module("grid"), spec, "grid", tmp_path / "r", until=until, quiet=True)
+    err = capsys.readouterr().err
+    assert code == 1 and "time step" in err and "below the floor" in err, err
+
+
+def test_stop_at_rho_crit(tmp_path):
+    """N = 2000: rho_crit = 2.7e-17 is passed long before 1.3 t_ff; the run ends there."""
+    spec = load_case("bb93", ["sph.n_particles=2000", "output.every=0.05",
+                              "output.snapshot_every=0.5"])
+    stream = __import__("io").StringIO()
+    out = tmp_path / "r"
+    assert run_case(module("sph"), spec, "sph", out, until=1.3, stop_at_rho_crit=True,
+                    stream=stream) == 0
+    text = stream.getvalue()
+    assert "passed rho_crit" in text and "mass fraction above rho_crit" in text
+    ds = series(out)
+    rc = ds.attrs["rho_crit"]
+    assert ds["t_tff"].values[-1] < 1.3
+    assert ds["rho_max"].values[-1] > rc >= ds["rho_max"].values[-2]
+    import json
+    st = json.loads((out / "status.json").read_text())
+    assert st["state"] == "complete" and "stopped at rho_crit" in st["message"]

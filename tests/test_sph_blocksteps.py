@@ -4,6 +4,7 @@ The same rho_cen(t) within 1% at every comparison time up to rho_cen ~ 100 rho0.
 """
 
 import numpy as np
+import pytest
 from test_sph_collapse import run_collapse_solver
 
 from sph import timestep as ts
@@ -63,3 +64,57 @@ def test_limiter_and_wake_up_keep_neighbour_ratio_at_most_four():
     for j in (3, 5):
         assert bins[j] >= bins[4] - ts.LIMITER_BINS
         assert t_end[j] > now and t_end[j] % (1 << (nb - 1 - bins[j])) == 0
+
+
+def test_outputs_between_substeps_leave_the_run_unchanged():
+    """Stopping at output times (predicted states) does not alter the block steps."""
+    from cases.spec import load_case
+    from sph import build_solver
+
+    spec = load_case("bb93", ["sph.n_particles=1000"])
+    tff = spec.time.t_ff_quoted
+    a, b = build_solver(spec), build_solver(spec)
+    drifted = 0
+    for k in range(1, 7):
+        while a.t < k * 0.01 * tff * (1 - 1e-12):
+            a.step(k * 0.01 * tff)
+        assert a.t == pytest.approx(k * 0.01 * tff, rel=1e-12)
+        drifted += a.stepper.in_flight and a.state.t < a.t_code
+        a.diagnostics()
+    while b.t < 0.06 * tff * (1 - 1e-12):
+        b.step(0.06 * tff)
+    assert drifted > 0  # some outputs fell inside a top-level step
+    assert a.stepper.substeps == b.stepper.substeps
+    for name in ("pos", "vel", "vel_half", "acc", "bins", "t_end"):
+        np.testing.assert_array_equal(getattr(a.state, name), getattr(b.state, name))
+    np.testing.assert_array_equal(a.rho, b.rho)
+
+
+def test_predicted_state_is_the_drift_of_the_last_substep():
+    from cases.spec import load_case
+    from sph import build_solver
+
+    spec = load_case("bb93", ["sph.n_particles=1000"])
+    s = build_solver(spec)
+    t_out = 0.013 * spec.time.t_ff_quoted
+    while s.t < t_out * (1 - 1e-12):
+        s.step(t_out)
+    assert s.stepper.in_flight and s.state.t < s.t_code
+    st, stp = s.state, s.stepper
+    pos, vel = stp.predicted(s.t_code)
+    dt = s.t_code - st.t
+    np.testing.assert_allclose(pos, st.pos + st.vel_half * dt, rtol=0, atol=1e-15)
+    # a particle's predicted velocity is its synchronised one advanced by a (t - t_end_last)
+    just = np.flatnonzero(st.t_start == stp.now)
+    assert just.size > 0
+    np.testing.assert_allclose(vel[just], st.vel[just] + st.acc[just] * dt, rtol=1e-12,
+                               atol=1e-12 * np.abs(st.vel).max())
+    d = s.diagnostics()
+    m = s.mass
+    scale = s.units.mass * s.units.velocity
+    p_x = float(np.sum(m * vel[:, 0])) * scale
+    p_abs = float(np.sum(m * np.abs(vel[:, 0]))) * scale
+    assert d["p_x"] == pytest.approx(p_x, rel=0, abs=1e-12 * p_abs)
+    p_sync = float(np.sum(m * st.vel[:, 0])) * scale
+    assert abs(p_sync - p_x) > 1e-9 * p_abs  # the check can tell the two states apart
+    assert st.pos is not pos  # the state itself is not drifted
