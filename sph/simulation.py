@@ -461,6 +461,25 @@ class SphSolver:
             i = int(np.flatnonzero(bad)[0])
             raise NumericalFailure("position", f"particle {int(self.ids[i])}", self.t,
                                    self.steps, f"x = {self.state.pos[i] * self.units.length}")
+        shortest = self.stepper.dt_top / 2.0 ** (self.stepper.max_bins - 1)
+        i = int(np.argmin(self.dt_req))
+        if self.stepper.dt_top > 0 and self.dt_req[i] < shortest * (1.0 - 1e-12):
+            u = self.units.time
+            raise NumericalFailure(
+                "time step", f"particle {int(self.ids[i])}", self.t, self.steps,
+                f"needs dt = {self.dt_req[i] * u:.3e} s, shorter than the shortest block step "
+                f"{shortest * u:.3e} s (sph.max_bins = {self.stepper.max_bins})")
+
+    @property
+    def dt_min(self) -> float:
+        """The shortest requested time step [s] (the driver compares it with time.dt_floor)."""
+        return float(self.dt_req.min() * self.units.time)
+
+    def dt_min_where(self) -> str:
+        """The particle that requests the shortest step and where it is [cm]."""
+        i = int(np.argmin(self.dt_req))
+        x, y, z = self.state.pos[i] * self.units.length
+        return f"particle {int(self.ids[i])} at ({x:.3e}, {y:.3e}, {z:.3e}) cm"
 
 
 def build_solver(spec: CaseSpec, **options: Any) -> SphSolver:

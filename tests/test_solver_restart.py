@@ -189,3 +189,20 @@ def test_stop_at_rho_crit(tmp_path):
     import json
     st = json.loads((out / "status.json").read_text())
     assert st["state"] == "complete" and "stopped at rho_crit" in st["message"]
+
+
+def test_time_step_floor_stops_sph_run(tmp_path, capsys):
+    case, overrides, until = CASES["sph"]
+    spec = load_case(case, [*overrides, "time.dt_floor=0.05"])
+    code = run_case(module("sph"), spec, "sph", tmp_path / "r", until=until, quiet=True)
+    err = capsys.readouterr().err
+    assert code == 1 and "time step at particle" in err and "below the floor" in err, err
+
+
+def test_too_few_bins_stops_sph_run(tmp_path, capsys):
+    """A particle needing a step shorter than the shortest bin is an error, not a clip."""
+    case, overrides, until = CASES["sph"]
+    spec = load_case(case, [*overrides, "sph.max_bins=1"])
+    code = run_case(module("sph"), spec, "sph", tmp_path / "r", until=until, quiet=True)
+    err = capsys.readouterr().err
+    assert code == 1 and "shortest block step" in err, err
