@@ -277,6 +277,10 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
         if stream is not None:
             print(msg, file=stream, flush=True)
 
+    def drain_events() -> None:
+        for event in (solver.events() if hasattr(solver, "events") else ()):
+            say(f"{solver.name}: {event}")
+
     writer.log(f"{'resume' if resume else 'start'} {solver.name} {solver.resolution()} "
                f"at t/t_ff = {solver.t / t_unit:.4f} to t/t_ff = {t_end_tff}")
     stopped = ""
@@ -292,8 +296,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                     check_step(solver, dt_floor)
                     rho_now = getattr(solver, "rho_max", None)
                     prog.maybe_print(solver.t, solver.steps, rho_now, solver.progress())
-                    for event in (solver.events() if hasattr(solver, "events") else ()):
-                        say(f"{solver.name}: {event}")
+                    drain_events()
                     if rho_crit is not None and not crit_passed and rho_now is not None \
                             and rho_now > rho_crit:
                         crit_passed = True
@@ -307,6 +310,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                             stopped = "stopped at rho_crit (--stop-at-rho-crit)"
                             break
                 diag = solver.diagnostics()
+                drain_events()
                 check_diagnostics(diag, solver.t, solver.steps)
                 row = {"t": solver.t, "t_tff": solver.t / t_unit, "wall_s": elapsed()}
                 row.update(diag)

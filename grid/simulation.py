@@ -292,6 +292,7 @@ class GridSimulation:
         except PoissonError as exc:
             where, _, detail = str(exc).partition(": ")
             raise NumericalFailure("Poisson solve", where, self.t, self.steps, detail) from None
+        self._log_gravity_stats()
         for lev, phi in zip(self.levels, phis):
             lev.active("phi")[...] = phi
         fill_ghosts(self.levels, self.boundaries, names=("phi",))
@@ -393,7 +394,7 @@ class GridSimulation:
 
     def attach_log(self, sink: Callable[[str], None]) -> None:
         """Send the gravity solver's statistics (KSP/PC, iterations, residual per level) to
-        ``sink`` at every output, e.g. ``RunWriter.log``.  The Jeans guard's reports come
+        ``sink`` after every solve, e.g. ``RunWriter.log``.  The Jeans guard's reports come
         through :meth:`events`."""
         self.log_sink = sink
 
@@ -449,7 +450,7 @@ class GridSimulation:
                  f"rel_res={st.get('rel_residual', float('nan')):.1e}"
                  for k, st in enumerate(stats) if st]
         if parts:
-            self.log_sink("gravity " + "; ".join(parts))
+            self.log_sink(f"gravity step {self.steps}: " + "; ".join(parts))
 
     # --- protocol -----------------------------------------------------------------------
     def resolution(self) -> str:
@@ -469,7 +470,6 @@ class GridSimulation:
         d["mass_outflow"] = self.mass_outflow
         d["cfl_dt"] = self.dt
         self.rho_max = d["rho_max"]
-        self._log_gravity_stats()
         return d
 
     def progress(self) -> dict[str, Any]:

@@ -45,7 +45,7 @@ def test_run_folder_is_valid(small_run):
     assert run.series.attrs["levels"] == 1
     assert summary["t_tff"] == pytest.approx(0.02)
     if solver.gravity is not None:  # the gravity statistics reach run.log
-        assert "gravity L0:" in (path / "run.log").read_text()
+        assert "gravity step 1: L0:" in (path / "run.log").read_text()
 
 
 def test_series_mass_matches_cloud(small_run):

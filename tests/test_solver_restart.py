@@ -206,3 +206,29 @@ def test_too_few_bins_stops_sph_run(tmp_path, capsys):
     code = run_case(module("sph"), spec, "sph", tmp_path / "r", until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1 and "shortest block step" in err, err
+
+
+def infinite_density(sim):
+    sim.levels[0].active("rho")[6, 7, 3] = np.inf
+
+
+def test_infinite_density_stops_grid_run(tmp_path, capsys):
+    case, overrides, until = CASES["grid"]
+    code = run_case(FaultyModule("grid", infinite_density, 2), load_case(case, overrides),
+                    "grid", tmp_path / "r", until=until, quiet=True)
+    err = capsys.readouterr().err
+    assert code == 1 and "density at level 0 cell (6, 7, 3)" in err and "inf" in err, err
+
+
+def test_grid_jeans_guard_reports_to_the_user(tmp_path):
+    """Base-only 32^3 bb93 has J = 0.112 at 1.1 rho0: with eta_p = 0.1 and no heating the
+    guard fires at once, on stdout and in run.log; each Poisson solve is logged."""
+    spec = load_case("bb93", ["grid.levels=0", "grid.base_cells=32", "grid.heating=false",
+                              "grid.heating_eta=0.1", "output.every=0.02"])
+    stream = __import__("io").StringIO()
+    assert run_case(module("grid"), spec, "grid", tmp_path / "r", until=0.04,
+                    stream=stream) == 0
+    log = (tmp_path / "r" / "run.log").read_text()
+    for text in (stream.getvalue(), log):
+        assert "Jeans number J = 0.112 > eta_p = 0.10" in text and "on level 0" in text
+    assert "gravity step 1: L0: cg/mg its=" in log
