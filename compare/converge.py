@@ -232,6 +232,7 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     measures = [("rms_own", "RMS log rho_cen vs own finest [dex]"),
                 ("lag_own", "|lag| vs own finest [t_ff]"),
@@ -255,6 +256,7 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
                 ax.annotate(r.label, (xi, yi), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("CPU seconds")
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)

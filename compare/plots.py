@@ -76,10 +76,12 @@ def slice_fields(path: Path, run: Run, half_width: float, cells: int = 128):
     y = w.centres(1)
     if snapshot_kind(path) == "sph":
         p = read_particles(path)
-        rho = deposit_sph(p["pos"], p["mass"], p["h"], w.lower, w.dx,
-                          np.array(w.cells, dtype=np.int64), 0.5 * w.dx)[:, :, 0]
-        near = np.abs(p["pos"][:, 2]) < np.maximum(p["h"], w.dx)
-        vx, vy = _binned_velocity(p["pos"][near], p["vel"][near], p["mass"][near], w)
+        cells = np.array(w.cells, dtype=np.int64)
+        rho = deposit_sph(p["pos"], p["mass"], p["h"], w.lower, w.dx, cells, 0.5 * w.dx)[:, :, 0]
+        # kernel-weighted velocity: sum m v W / sum m W
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vx, vy = (deposit_sph(p["pos"], p["mass"] * p["vel"][:, a], p["h"], w.lower, w.dx,
+                                  cells, 0.5 * w.dx)[:, :, 0] / rho for a in (0, 1))
         heavy = rho > float(run.series.attrs["rho_crit"])
     else:
         levels = read_levels(path)
@@ -94,20 +96,6 @@ def slice_fields(path: Path, run: Run, half_width: float, cells: int = 128):
         vy = sample_levels(levels, pts, "vy").reshape(cells, cells)
         heavy = sample_levels(levels, pts, "J").reshape(cells, cells) > run.spec.grid.heating_eta
     return x, y, rho, vx, vy, heavy
-
-
-def _binned_velocity(pos, vel, mass, w: Window):
-    n = w.cells[0]
-    i = np.clip(((pos[:, 0] - w.lower[0]) / w.dx).astype(int), 0, n - 1)
-    j = np.clip(((pos[:, 1] - w.lower[1]) / w.dx).astype(int), 0, n - 1)
-    m = np.zeros((n, n))
-    px = np.zeros((n, n))
-    py = np.zeros((n, n))
-    np.add.at(m, (i, j), mass)
-    np.add.at(px, (i, j), mass * vel[:, 0])
-    np.add.at(py, (i, j), mass * vel[:, 1])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(m > 0, px / m, np.nan), np.where(m > 0, py / m, np.nan)
 
 
 def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: float | None = None,
