@@ -6,16 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True, inline="always")
-def _w_m4(q):
-    """M4 cubic spline shape (Bate & Burkert 1997 eq. 3) without 1/(pi h^3)."""
-    if q < 1.0:
-        return 1.0 - 1.5 * q * q + 0.75 * q * q * q
-    if q < 2.0:
-        t = 2.0 - q
-        return 0.25 * t * t * t
-    return 0.0
+from sph.kernel import w_cubic
 
 
 @njit(cache=True)
@@ -49,7 +40,7 @@ def deposit_sph(pos, mass, h, lower, dx, shape, h_floor):
                     z = lower[2] + (c + 0.5) * dx - pos[j, 2]
                     r2 = x * x + y * y + z * z
                     if r2 < r2max:
-                        rho[a, b, c] += norm * _w_m4(np.sqrt(r2) / hj)
+                        rho[a, b, c] += norm * w_cubic(np.sqrt(r2) / hj)
     return rho
 
 

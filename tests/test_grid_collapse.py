@@ -14,32 +14,24 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 pytest.importorskip("petsc4py")
 
 from cases.derived import free_fall_time, rho0  # noqa: E402
+from cases.reference import free_fall_density_ratio  # noqa: E402
 from cases.spec import load_case  # noqa: E402
 from grid import build_solver  # noqa: E402
 
 RHO_LIMIT = 30.0
 
 
-def free_fall_density(t_over_tff: float) -> float:
-    """rho_c / rho0 of the homologous pressure-free collapse at t / t_ff."""
-    if t_over_tff <= 0:
-        return 1.0
-    beta = brentq(lambda b: 2 / math.pi * (b + math.sin(b) * math.cos(b)) - t_over_tff,
-                  0.0, math.pi / 2)
-    return math.cos(beta) ** -6
-
-
 def test_free_fall_solution_limits():
-    assert free_fall_density(0.0) == 1.0
+    assert free_fall_density_ratio(0.0) == 1.0
     # early times: r = R (1 - 2 pi G rho0 t^2 / 3), rho/rho0 = 1 + (6 pi^2 / 32) (t/t_ff)^2
     tau = 0.01
-    assert free_fall_density(tau) - 1.0 == pytest.approx(6 * math.pi**2 / 32 * tau**2, rel=1e-3)
-    assert free_fall_density(0.99) > 1e3
+    expect = 6 * math.pi**2 / 32 * tau**2
+    assert free_fall_density_ratio(tau) - 1.0 == pytest.approx(expect, rel=1e-3)
+    assert free_fall_density_ratio(0.99) > 1e3
 
 
 def collapse_errors(overrides):
@@ -58,7 +50,7 @@ def collapse_errors(overrides):
             sim.step(t_out * t_ff)
         d = sim.diagnostics()
         ratio = d["rho_cen"] / r0
-        exact = free_fall_density(sim.t / t_ff)
+        exact = free_fall_density_ratio(sim.t / t_ff)
         rows.append((sim.t / t_ff, ratio, exact))
         worst = max(worst, abs(ratio / exact - 1.0))
     return worst, rows

@@ -6,25 +6,17 @@ rho(t) = rho0 / cos^6 xi.  The SPH estimate at the origin must follow it
 within 5% up to rho_cen = 100 rho0 (t = 0.954 t_ff).
 """
 
-import math
 
 import pytest
-from scipy.optimize import brentq
 
 from cases.derived import free_fall_time, rho0
+from cases.reference import free_fall_density_ratio
 from cases.spec import load_case
 from sph import build_solver
 
 #: Output times (units of the computed t_ff) at which rho_cen is compared.
 TIMES = (0.3, 0.5, 0.7, 0.8, 0.9, 0.93, 0.95, 0.955)
 TOLERANCE = 0.05
-
-
-def free_fall_density(t, rho_0, t_ff):
-    """Analytic density of a collapsing uniform sphere at time t."""
-    xi = brentq(lambda x: (2 / math.pi) * (x + math.sin(x) * math.cos(x)) - t / t_ff,
-                0.0, 0.5 * math.pi)
-    return rho_0 / math.cos(xi) ** 6
 
 
 def run_collapse(n, **options):
@@ -43,7 +35,7 @@ def run_collapse_solver(n, **options):
         while solver.t < f * tff * (1 - 1e-12):
             solver.step(f * tff)
         d = solver.diagnostics()
-        exact = free_fall_density(solver.t, r0, tff)
+        exact = r0 * free_fall_density_ratio(solver.t / tff)
         rows.append((f, d["rho_cen"] / exact - 1.0, d["rho_cen"] / r0))
     return rows, solver.stepper.updates
 
