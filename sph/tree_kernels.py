@@ -161,6 +161,72 @@ def _grow(a, cap):
     return b
 
 
+@njit(cache=True, inline="always")
+def _particle_sums(pos, mass, h, s, e):
+    """Mass, centre of mass, largest h and bounding box of particles s..e-1.
+
+    Returns (m, cx, cy, cz, hmax, lx, ly, lz, ux, uy, uz); a massless set gets the
+    centre of its bounding box.
+    """
+    mk = 0.0
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    hk = 0.0
+    lx, ly, lz = pos[s, 0], pos[s, 1], pos[s, 2]
+    ux, uy, uz = lx, ly, lz
+    for j in range(s, e):
+        mj = mass[j]
+        x, y, z = pos[j, 0], pos[j, 1], pos[j, 2]
+        mk += mj
+        cx += mj * x
+        cy += mj * y
+        cz += mj * z
+        hk = max(hk, h[j])
+        lx = min(lx, x)
+        ly = min(ly, y)
+        lz = min(lz, z)
+        ux = max(ux, x)
+        uy = max(uy, y)
+        uz = max(uz, z)
+    if mk > 0.0:
+        cx /= mk
+        cy /= mk
+        cz /= mk
+    else:  # massless particles only: use the geometric centre
+        cx = 0.5 * (lx + ux)
+        cy = 0.5 * (ly + uy)
+        cz = 0.5 * (lz + uz)
+    return mk, cx, cy, cz, hk, lx, ly, lz, ux, uy, uz
+
+
+@njit(cache=True, inline="always")
+def _particle_quadrupole(pos, mass, s, e, cx, cy, cz, q):
+    """Second moments of particles s..e-1 about (cx, cy, cz) into q (6,) (xx, yy, zz,
+    xy, xz, yz); returns the largest squared distance from that centre."""
+    qxx = qyy = qzz = qxy = qxz = qyz = 0.0
+    b2 = 0.0
+    for j in range(s, e):
+        mj = mass[j]
+        dx = pos[j, 0] - cx
+        dy = pos[j, 1] - cy
+        dz = pos[j, 2] - cz
+        qxx += mj * dx * dx
+        qyy += mj * dy * dy
+        qzz += mj * dz * dz
+        qxy += mj * dx * dy
+        qxz += mj * dx * dz
+        qyz += mj * dy * dz
+        b2 = max(b2, dx * dx + dy * dy + dz * dz)
+    q[0] = qxx
+    q[1] = qyy
+    q[2] = qzz
+    q[3] = qxy
+    q[4] = qxz
+    q[5] = qyz
+    return b2
+
+
 @njit(cache=True, parallel=True)
 def node_moments(pos, mass, h, start, count, level, origin, size):
     """Mass, centre of mass, second moments, extent and max h of every node.
@@ -207,59 +273,12 @@ def node_moments(pos, mass, h, start, count, level, origin, size):
     for k in prange(nn):
         s = start[k]
         e = s + count[k]
-        mk = 0.0
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        hk = 0.0
-        lx, ly, lz = pos[s, 0], pos[s, 1], pos[s, 2]
-        ux, uy, uz = lx, ly, lz
-        for j in range(s, e):
-            mj = mass[j]
-            x, y, z = pos[j, 0], pos[j, 1], pos[j, 2]
-            mk += mj
-            cx += mj * x
-            cy += mj * y
-            cz += mj * z
-            hk = max(hk, h[j])
-            lx = min(lx, x)
-            ly = min(ly, y)
-            lz = min(lz, z)
-            ux = max(ux, x)
-            uy = max(uy, y)
-            uz = max(uz, z)
-        if mk > 0.0:
-            cx /= mk
-            cy /= mk
-            cz /= mk
-        else:  # massless particles only: use the geometric centre
-            cx = 0.5 * (lx + ux)
-            cy = 0.5 * (ly + uy)
-            cz = 0.5 * (lz + uz)
-        qxx = qyy = qzz = qxy = qxz = qyz = 0.0
-        b2 = 0.0
-        for j in range(s, e):
-            mj = mass[j]
-            dx = pos[j, 0] - cx
-            dy = pos[j, 1] - cy
-            dz = pos[j, 2] - cz
-            qxx += mj * dx * dx
-            qyy += mj * dy * dy
-            qzz += mj * dz * dz
-            qxy += mj * dx * dy
-            qxz += mj * dx * dz
-            qyz += mj * dy * dz
-            b2 = max(b2, dx * dx + dy * dy + dz * dz)
+        mk, cx, cy, cz, hk, lx, ly, lz, ux, uy, uz = _particle_sums(pos, mass, h, s, e)
+        b2 = _particle_quadrupole(pos, mass, s, e, cx, cy, cz, quad[k])
         m[k] = mk
         com[k, 0] = cx
         com[k, 1] = cy
         com[k, 2] = cz
-        quad[k, 0] = qxx
-        quad[k, 1] = qyy
-        quad[k, 2] = qzz
-        quad[k, 3] = qxy
-        quad[k, 4] = qxz
-        quad[k, 5] = qyz
         bmax[k] = np.sqrt(b2)
         lo[k, 0] = lx
         lo[k, 1] = ly
@@ -322,25 +341,10 @@ def refit_moments(pos, mass, h, start, count, next_node, is_leaf, level, origin,
     for k in range(nn - 1, -1, -1):
         s = start[k]
         if is_leaf[k]:
-            e = s + count[k]
-            mk = 0.0
-            c0 = 0.0
-            c1 = 0.0
-            c2 = 0.0
-            hk = 0.0
-            for a in range(3):
-                lo[k, a] = pos[s, a]
-                hi[k, a] = pos[s, a]
-            for j in range(s, e):
-                mj = mass[j]
-                mk += mj
-                c0 += mj * pos[j, 0]
-                c1 += mj * pos[j, 1]
-                c2 += mj * pos[j, 2]
-                hk = max(hk, h[j])
-                for a in range(3):
-                    lo[k, a] = min(lo[k, a], pos[j, a])
-                    hi[k, a] = max(hi[k, a], pos[j, a])
+            mk, c0, c1, c2, hk, lx, ly, lz, ux, uy, uz = _particle_sums(pos, mass, h, s,
+                                                                        s + count[k])
+            lo[k, 0], lo[k, 1], lo[k, 2] = lx, ly, lz
+            hi[k, 0], hi[k, 1], hi[k, 2] = ux, uy, uz
         else:
             end = next_node[k]
             mk = 0.0
@@ -363,35 +367,22 @@ def refit_moments(pos, mass, h, start, count, next_node, is_leaf, level, origin,
                     lo[k, a] = min(lo[k, a], lo[c, a])
                     hi[k, a] = max(hi[k, a], hi[c, a])
                 c = next_node[c]
-        if mk > 0.0:
-            c0 /= mk
-            c1 /= mk
-            c2 /= mk
-        else:  # massless particles only: use the geometric centre
-            c0 = 0.5 * (lo[k, 0] + hi[k, 0])
-            c1 = 0.5 * (lo[k, 1] + hi[k, 1])
-            c2 = 0.5 * (lo[k, 2] + hi[k, 2])
+            if mk > 0.0:
+                c0 /= mk
+                c1 /= mk
+                c2 /= mk
+            else:  # massless children only: use the geometric centre
+                c0 = 0.5 * (lo[k, 0] + hi[k, 0])
+                c1 = 0.5 * (lo[k, 1] + hi[k, 1])
+                c2 = 0.5 * (lo[k, 2] + hi[k, 2])
         com[k, 0] = c0
         com[k, 1] = c1
         com[k, 2] = c2
         m[k] = mk
         hmax[k] = hk
-        b2 = 0.0
         b = 0.0
         if is_leaf[k]:
-            for j in range(s, s + count[k]):
-                mj = mass[j]
-                dx = pos[j, 0] - c0
-                dy = pos[j, 1] - c1
-                dz = pos[j, 2] - c2
-                quad[k, 0] += mj * dx * dx
-                quad[k, 1] += mj * dy * dy
-                quad[k, 2] += mj * dz * dz
-                quad[k, 3] += mj * dx * dy
-                quad[k, 4] += mj * dx * dz
-                quad[k, 5] += mj * dy * dz
-                b2 = max(b2, dx * dx + dy * dy + dz * dz)
-            b = np.sqrt(b2)
+            b = np.sqrt(_particle_quadrupole(pos, mass, s, s + count[k], c0, c1, c2, quad[k]))
         else:
             end = next_node[k]
             c = k + 1
