@@ -152,7 +152,12 @@ def test_forced_blow_up_stops_real_run(tmp_path, capsys, solver, fault, words):
         assert w in err, err
     assert "step 3" in err and "t/t_ff" in err
     assert (out / "failure.hdf5").exists()
-    assert newest_valid_checkpoint(out) is not None or series(out).sizes["time"] >= 1
+    import json
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "failed" and "step 3" in status["message"]
+    # no row of the bad state reached the series
+    assert np.all(np.isfinite(series(out)["rho_max"].values))
+    assert np.all(series(out)["rho_max"].values > 0)
 
 
 def test_poisson_failure_stops_grid_run(tmp_path, capsys):
