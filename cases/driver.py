@@ -218,8 +218,9 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     """Drive ``solver`` to ``until_tff`` (default ``time.t_end``) writing into ``writer``.
 
     Series rows at every ``output.every``, snapshots at every ``output.snapshot_every``
-    (in t_ff units, quoted), progress lines every ``progress_interval`` seconds, and
-    checkpoints every ``output.checkpoint_every`` wall-clock minutes and every
+    from ``output.snapshot_from`` on and at the end (in t_ff units, quoted), progress
+    lines every ``progress_interval`` seconds, and checkpoints every
+    ``output.checkpoint_every`` wall-clock minutes and every
     ``output.checkpoint_every_tff``.  ``resume`` is the driver part of a checkpoint
     whose solver state has already been restored.  SIGINT/SIGTERM write a
     checkpoint and raise :class:`RunInterrupted`; a :class:`NumericalFailure`
@@ -236,7 +237,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     prog = Progress(stream, solver.t, t_end_tff * t_unit, t_unit, solver.unit,
                     progress_interval)
     wall_before = 0.0
-    snap_index, next_snap, ck_index = 0, 0.0, 0
+    snap_index, next_snap, ck_index = 0, spec.output.snapshot_from, 0
     first_out = 0
     if resume is not None:
         wall_before = float(resume["wall_s"])

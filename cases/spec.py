@@ -129,6 +129,8 @@ class Output:
                       min=0.0, min_open=True)
     snapshot_every: float = _f(0.05, "t_ff", "interval between snapshots", min=0.0,
                                min_open=True)
+    snapshot_from: float = _f(0.0, "t_ff", "first snapshot time (none before it but the last)",
+                              min=0.0)
     checkpoint_every: float = _f(10.0, "min", "wall-clock minutes between checkpoints",
                                  min=0.0, min_open=True)
     checkpoint_every_tff: float = _f(0.1, "t_ff", "simulated time between checkpoints",

@@ -55,6 +55,19 @@ def test_final_snapshot_always_written(tmp_path, spec):
         assert f.attrs["t_tff"] == pytest.approx(0.3)
 
 
+def test_snapshots_start_at_snapshot_from(tmp_path):
+    spec = load_case("bb93", ["output.every=0.1", "output.snapshot_every=0.1",
+                              "output.snapshot_from=0.3"])
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=100", attrs={"rho_crit": 1.0})
+    run_simulation(ToySolver(spec, 0.03 * spec.time.t_ff_quoted), w, spec, 0.55, stream=None)
+    w.close()
+    times = []
+    for snap in sorted((tmp_path / "r" / "snapshots").glob("*.hdf5")):
+        with h5py.File(snap) as f:
+            times.append(f.attrs["t_tff"])
+    assert times == pytest.approx([0.3, 0.4, 0.5, 0.55])
+
+
 def test_output_times():
     spec = load_case("bb93")
     assert output_times(spec, 0.25, 0.1) == pytest.approx([0, 0.1, 0.2, 0.25])
