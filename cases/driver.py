@@ -225,7 +225,8 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     whose solver state has already been restored.  SIGINT/SIGTERM write a
     checkpoint and raise :class:`RunInterrupted`; a :class:`NumericalFailure`
     writes ``failure.hdf5`` (the bad state) and propagates.  With
-    ``stop_at_rho_crit`` an SPH run ends when rho_max first passes rho_crit.
+    ``stop_at_rho_crit`` an SPH run ends when rho_max first passes rho_crit; any run
+    ends when rho_max passes ``time.rho_stop`` (when set).
     Returns a summary dict (wall_s, steps, updates, t_tff, stopped).
     """
     t_unit = spec.time.t_ff_quoted
@@ -252,6 +253,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     crit_passed = bool(resume.get("rho_crit_passed", False)) if resume else False
     can_ck = _supports_checkpoints(solver)
     dt_floor = spec.time.dt_floor * t_unit
+    rho_stop = spec.time.rho_stop
     if not can_ck:
         writer.log("this solver does not write checkpoints")
 
@@ -310,6 +312,11 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                         if stop_at_rho_crit:
                             stopped = "stopped at rho_crit (--stop-at-rho-crit)"
                             break
+                    if rho_stop > 0 and rho_now is not None and rho_now > rho_stop:
+                        stopped = f"stopped at rho_max > time.rho_stop = {rho_stop:.3g} g/cm^3"
+                        say(f"{solver.name}: rho_max = {rho_now:.3e} passed time.rho_stop at "
+                            f"t/t_ff = {solver.t / t_unit:.4f}: the run ends here")
+                        break
                 diag = solver.diagnostics()
                 drain_events()
                 check_diagnostics(diag, solver.t, solver.steps)

@@ -69,6 +69,8 @@ class Time:
                             min=0.0, min_open=True)
     dt_floor: float = _f(1e-9, "t_ff", "smallest allowed time step; a run needing less stops",
                          min=0.0, min_open=True)
+    rho_stop: float = _f(0.0, "g/cm^3", "end the run when rho_max passes this (0: never)",
+                         min=0.0)
 
 
 @dataclass(frozen=True)

@@ -161,6 +161,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=None,
                    help="study folder (default runs/converge-CASE)")
 
+    s = sub.add_parser("reproduce", help="a published comparison: its runs, figures and "
+                       "claims")
+    s.add_argument("paper", choices=("bb97",), help="bb97: Bate & Burkert (1997)")
+    s.add_argument("--quick", action="store_true",
+                   help="every figure at reduced resolution (about 20 minutes)")
+    s.add_argument("--only", default=None, metavar="FIGS",
+                   help="only these figures, e.g. fig5,fig3 (default: all)")
+    s.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                   help="runs at a time, each in its own process (default 1)")
+    s.add_argument("--out", type=Path, default=None,
+                   help="results folder (default runs/bb97, or runs/bb97-quick)")
+
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
     s.add_argument("--out", type=Path, default=Path("results/fig1"))
@@ -368,6 +380,19 @@ def cmd_converge(args) -> int:
                     args.workers, out)
 
 
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce, select_figures
+
+    try:
+        figures = select_figures(args.only)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    out = args.out if args.out is not None else Path("runs") / (
+        f"{args.paper}-quick" if args.quick else args.paper)
+    command = "sphgrid " + " ".join(sys.argv[1:]) if sys.argv else "sphgrid reproduce"
+    return reproduce(figures, args.quick, args.workers, out, command=command)
+
+
 def cmd_scene(args) -> int:
     from sph.scene_fig1 import fig1
 
@@ -379,7 +404,7 @@ def cmd_scene(args) -> int:
 
 COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,
             "run": cmd_run, "bench": cmd_bench, "compare": cmd_compare,
-            "converge": cmd_converge, "scene": cmd_scene}
+            "converge": cmd_converge, "reproduce": cmd_reproduce, "scene": cmd_scene}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,12 +32,14 @@ EVENT_DENSITY = 1e-14
 
 @dataclass(frozen=True)
 class Job:
-    """One run of a study: solver, override list and folder."""
+    """One run of a study: solver, override list and folder; ``case`` when the job's
+    case is not the study's."""
 
     solver: str
     label: str
     overrides: tuple[str, ...]
     folder: Path
+    case: str | None = None
 
 
 def plan_jobs(spec_overrides: list[str], sph_n: list[int], grid_levels: list[int],
@@ -53,16 +55,23 @@ def plan_jobs(spec_overrides: list[str], sph_n: list[int], grid_levels: list[int
     return jobs
 
 
-def job_done(job: Job, until: float) -> bool:
-    """True when the job's folder holds a complete run that reached ``until`` [t_ff]."""
+def job_done(job: Job, until: float | None) -> bool:
+    """True when the job's folder holds a complete run that reached ``until`` [t_ff]
+    (``None``: the end time of its spec) or ended at a stopping condition."""
     status = job.folder / "status.json"
     if not status.exists():
         return False
     st = json.loads(status.read_text())
-    return st.get("state") == "complete" and st.get("t_tff", 0.0) >= until - 1e-9
+    if st.get("state") != "complete":
+        return False
+    if str(st.get("message", "")).startswith("stopped"):
+        return True
+    if until is None:
+        until = load_case(job.case, list(job.overrides)).time.t_end if job.case else math.inf
+    return st.get("t_tff", 0.0) >= until - 1e-9
 
 
-def _run_job(case: str, job: Job, until: float, threads: int) -> tuple[str, int]:
+def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[str, int]:
     """Worker: run (or resume) one job quietly, its output going to the run's log."""
     import numba
 
@@ -70,7 +79,7 @@ def _run_job(case: str, job: Job, until: float, threads: int) -> tuple[str, int]
     from .cli import _solver_module
     from .runner import run_case
 
-    spec = load_case(case, list(job.overrides))
+    spec = load_case(job.case or case, list(job.overrides))
     job.folder.mkdir(parents=True, exist_ok=True)
     with open(job.folder / "stdout.log", "a") as fh:
         code = run_case(_solver_module(job.solver), spec, job.solver, job.folder, until=until,
@@ -78,13 +87,15 @@ def _run_job(case: str, job: Job, until: float, threads: int) -> tuple[str, int]
     return job.label, code
 
 
-def run_study(case: str, jobs: list[Job], until: float, workers: int,
-              stream=sys.stdout) -> dict[str, int]:
-    """Run every job that is not complete, ``workers`` at a time; exit status per job."""
+def run_study(case: str, jobs: list[Job], until: float | None, workers: int,
+              stream=sys.stdout, tag: str = "converge") -> dict[str, int]:
+    """Run every job that is not complete, ``workers`` at a time; exit status per job.
+
+    ``until`` [t_ff] applies to every job; ``None`` runs each to its spec's end."""
     todo = [j for j in jobs if not job_done(j, until)]
     for j in jobs:
         if j not in todo:
-            print(f"converge: {j.solver} {j.label}: complete, skipped", file=stream)
+            print(f"{tag}: {j.solver} {j.label}: complete, skipped", file=stream)
     threads = max(1, (os.cpu_count() or 1) // max(workers, 1))
     results = {}
     if not todo:
@@ -92,16 +103,16 @@ def run_study(case: str, jobs: list[Job], until: float, workers: int,
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(_run_job, case, j, until, threads): j for j in todo}
         for j in todo:
-            print(f"converge: {j.solver} {j.label}: queued -> {j.folder}", file=stream)
+            print(f"{tag}: {j.solver} {j.label}: queued -> {j.folder}", file=stream)
         for fut in as_completed(futures):
             j = futures[fut]
             try:
                 label, code = fut.result()
             except Exception as exc:  # a worker that died is reported, the study goes on
                 label, code = j.label, 1
-                print(f"converge: {j.solver} {j.label}: failed ({exc})", file=stream)
+                print(f"{tag}: {j.solver} {j.label}: failed ({exc})", file=stream)
             results[f"{j.solver} {label}"] = code
-            print(f"converge: {j.solver} {label}: finished with status {code}", file=stream,
+            print(f"{tag}: {j.solver} {label}: finished with status {code}", file=stream,
                   flush=True)
     return results
 

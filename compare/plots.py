@@ -25,22 +25,24 @@ CONTOUR_STEP_DEX = 0.25
 SOLVER_STYLE = {"grid": dict(color="k", lw=2.0), "sph": dict(lw=1.3)}
 
 
-def plot_fig5(runs: list[Run], out: Path, title: str | None = None) -> Path:
+def plot_fig5(runs: list[Run], out: Path, title: str | None = None,
+              labels: list[str] | None = None) -> Path:
     """log rho_max and log rho_cen against t/t_ff for every run (paper Fig. 5 layout).
 
     Each SPH run's rho_crit is a horizontal dotted line in its colour with a filled
-    dot where rho_max first passes it.  Writes ``out`` (PNG) and returns it.
+    dot where rho_max first passes it.  ``labels`` replace the runs' own labels.
+    Writes ``out`` (PNG) and returns it.
     """
     fig, axes = plt.subplots(2, 1, figsize=(6.5, 8), sharex=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     ci = 0
-    for run in runs:
+    for i, run in enumerate(runs):
         ds = run.series
         style = dict(SOLVER_STYLE[run.solver])
         if run.solver == "sph":
             style["color"] = colours[ci % len(colours)]
             ci += 1
-        label = run_label(run)
+        label = labels[i] if labels else run_label(run)
         t = ds["t_tff"].values
         axes[0].plot(t, np.log10(ds["rho_max"].values), label=label, **style)
         axes[1].plot(t, np.log10(ds["rho_cen"].values), label=label, **style)
@@ -99,52 +101,87 @@ def slice_fields(path: Path, run: Run, half_width: float, cells: int = 128):
 
 
 def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: float | None = None,
-                cells: int = 128) -> Path:
-    """Fig. 3/4-style panels: rows = runs, columns = times; log rho contours (0.5 dex),
-    velocity arrows and the heavy contour (rho_crit for SPH, J = heating_eta for the grid)."""
-    nr, nc = len(runs), len(times)
+                cells: int = 128, labels: list[str] | None = None,
+                wrap: int | None = None, title: str | None = None) -> Path:
+    """Fig. 3/4-style panels: rows = runs, columns = times; log rho contours
+    (``CONTOUR_STEP_DEX``), velocity arrows and the heavy contour (rho_crit for SPH,
+    J = heating_eta without heating for the grid).  With one run and ``wrap``, the
+    times fill rows of ``wrap`` panels (the paper's 2 x 3 layout)."""
+    panels = [(i, t) for i in range(len(runs)) for t in times]
+    if wrap and len(runs) == 1:
+        nc = min(wrap, len(times))
+        nr = -(-len(times) // nc)
+    else:
+        nr, nc = len(runs), len(times)
     fig, axes = plt.subplots(nr, nc, figsize=(2.6 * nc, 2.6 * nr), squeeze=False)
-    for r, run in enumerate(runs):
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for k, (i, t) in enumerate(panels):
+        run = runs[i]
+        r, c = divmod(k, nc)
         hw = half_width if half_width is not None else 0.2 * run.spec.cloud.radius
-        for c, t in enumerate(times):
-            ax = axes[r, c]
-            ax.set_aspect("equal")
-            ax.tick_params(labelsize=6, labelbottom=r == nr - 1, labelleft=c == 0)
-            snap = snapshot_near(run, t)
-            if c == 0:
-                ax.set_ylabel(run_label(run), fontsize=8)
-            if r == 0:
-                ax.set_title(f"t = {t:g} t$_{{ff}}$", fontsize=9)
-            if snap is None:
-                ax.text(0.5, 0.5, "no snapshot", ha="center", va="center",
-                        transform=ax.transAxes, fontsize=8)
-                continue
-            x, y, rho, vx, vy, heavy = slice_fields(snap, run, hw, cells)
-            au = 1.496e13
-            lr = np.log10(np.maximum(rho, 1e-30))
-            lo = np.floor(np.nanmin(lr[np.isfinite(lr) & (rho > 0)]) * 2) / 2 if np.any(
-                rho > 0) else -20
-            levels = np.arange(max(lo, np.nanmax(lr) - 4.0), np.nanmax(lr) + 0.01,
-                               CONTOUR_STEP_DEX)
-            ax.imshow(lr.T, origin="lower", cmap="Greys", alpha=0.35,
-                      extent=(x[0] / au, x[-1] / au, y[0] / au, y[-1] / au),
-                      vmin=levels[0] if levels.size else None)
-            if levels.size >= 2:
-                ax.contour(x / au, y / au, lr.T, levels=levels, colors="k", linewidths=0.5,
-                           negative_linestyles="solid")
-            if np.any(heavy):
-                ax.contour(x / au, y / au, heavy.T.astype(float), levels=[0.5], colors="r",
-                           linewidths=2.0)
-            s = max(cells // 16, 1)
-            speed = np.hypot(vx[::s, ::s], vy[::s, ::s])
-            if np.any(np.nan_to_num(speed) > 0):
-                ax.quiver(x[::s] / au, y[::s] / au, vx[::s, ::s].T, vy[::s, ::s].T, scale=None,
-                          width=0.004, color="0.4")
+        ax = axes[r, c]
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=6, labelbottom=r == nr - 1, labelleft=c == 0)
+        snap = snapshot_near(run, t)
+        if c == 0 and not (wrap and len(runs) == 1 and r > 0):
+            ax.set_ylabel(labels[i] if labels else run_label(run), fontsize=8)
+        if r == 0 or (wrap and len(runs) == 1):
+            ax.set_title(f"t = {t:g} t$_{{ff}}$", fontsize=9)
+        if snap is None:
+            ax.text(0.5, 0.5, "no snapshot", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8)
+            continue
+        x, y, rho, vx, vy, heavy = slice_fields(snap, run, hw, cells)
+        au = 1.496e13
+        lr = np.log10(np.maximum(rho, 1e-30))
+        lo = np.floor(np.nanmin(lr[np.isfinite(lr) & (rho > 0)]) * 2) / 2 if np.any(
+            rho > 0) else -20
+        levels = np.arange(max(lo, np.nanmax(lr) - 4.0), np.nanmax(lr) + 0.01,
+                           CONTOUR_STEP_DEX)
+        ax.imshow(lr.T, origin="lower", cmap="Greys", alpha=0.35,
+                  extent=(x[0] / au, x[-1] / au, y[0] / au, y[-1] / au),
+                  vmin=levels[0] if levels.size else None)
+        if levels.size >= 2:
+            ax.contour(x / au, y / au, lr.T, levels=levels, colors="k", linewidths=0.5,
+                       negative_linestyles="solid")
+        if np.any(heavy):
+            ax.contour(x / au, y / au, heavy.T.astype(float), levels=[0.5], colors="r",
+                       linewidths=2.0)
+        s = max(cells // 16, 1)
+        speed = np.hypot(vx[::s, ::s], vy[::s, ::s])
+        if np.any(np.nan_to_num(speed) > 0):
+            ax.quiver(x[::s] / au, y[::s] / au, vx[::s, ::s].T, vy[::s, ::s].T, scale=None,
+                      width=0.004, color="0.4")
     fig.text(0.5, 0.005, f"x, y [AU]; contours every {CONTOUR_STEP_DEX} dex in density; red: "
              "rho > rho_crit (SPH) or J > heating_eta without heating (grid)",
              ha="center", fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
+def plot_rho_max(runs: list[Run], out: Path, labels: list[str] | None = None,
+                 title: str | None = None) -> Path:
+    """log rho_max against t/t_ff, one line per run (the paper's Fig. 2)."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    styles = ("-", ":", "--", "-.")
+    for i, run in enumerate(runs):
+        ds = run.series
+        ax.plot(ds["t_tff"].values, np.log10(ds["rho_max"].values), styles[i % len(styles)],
+                color="k", lw=1.3, label=labels[i] if labels else run_label(run))
+    ax.set_xlabel(r"$t / t_{\rm ff}$")
+    ax.set_ylabel(r"log $\rho_{\max}$ [g cm$^{-3}$]")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=150)
     plt.close(fig)
     return out

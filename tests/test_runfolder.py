@@ -68,6 +68,21 @@ def test_snapshots_start_at_snapshot_from(tmp_path):
     assert times == pytest.approx([0.3, 0.4, 0.5, 0.55])
 
 
+def test_rho_stop_ends_the_run(tmp_path):
+    spec = load_case("bb93", ["output.every=0.1", "output.snapshot_every=0.1",
+                              "time.rho_stop=1.4e-18"])
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=100", attrs={"rho_crit": 1.0})
+    summary = run_simulation(ToySolver(spec, 0.01 * spec.time.t_ff_quoted), w, spec, 1.0,
+                             stream=None)
+    w.close()
+    # the toy's rho_max = 1e-18 exp(t / t_ff) passes 1.4e-18 at t = 0.336 t_ff
+    assert summary["stopped"].startswith("stopped at rho_max")
+    assert summary["t_tff"] == pytest.approx(0.34, abs=0.011)
+    run = read_run(tmp_path / "r")
+    assert run.series.rho_max.values[-1] > 1.4e-18 > run.series.rho_max.values[-2]
+    assert len(run.snapshots) >= 2  # the stopped state is kept as the last snapshot
+
+
 def test_output_times():
     spec = load_case("bb93")
     assert output_times(spec, 0.25, 0.1) == pytest.approx([0, 0.1, 0.2, 0.25])
