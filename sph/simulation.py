@@ -52,6 +52,9 @@ from .tree import Tree, build_tree, refit_tree
 
 #: Active particles below which a substep runs on one thread.
 PARALLEL_MIN_ACTIVE = 500
+#: Substeps one :meth:`SphSolver.step` call runs at most before returning, so that a
+#: deep block hierarchy (a runaway collapse) still reports progress and can be stopped.
+SUBSTEPS_PER_CALL = 256
 
 
 @njit(cache=True, parallel=True)
@@ -302,10 +305,12 @@ class SphSolver:
         completed top-level steps.
 
         Runs substeps of the open top-level step (opening a new one of length
-        up to ``dt_max`` at a synchronised state) until the top-level step ends
-        or its next substep lies beyond ``t_stop``.  In the latter case the
-        solver time becomes ``t_stop`` and :meth:`diagnostics` and
-        :meth:`write_snapshot` see the particles predicted to it
+        up to ``dt_max`` at a synchronised state) until the top-level step ends,
+        its next substep lies beyond ``t_stop`` or ``SUBSTEPS_PER_CALL`` substeps
+        have run (then the time is that of the last substep, short of ``t_stop``).
+        When the next substep lies beyond ``t_stop``, the solver time becomes
+        ``t_stop`` and :meth:`diagnostics` and :meth:`write_snapshot` see the
+        particles predicted to it
         (:meth:`BlockStepper.predicted`); the block hierarchy is not touched.
         """
         stop = t_stop / self.units.time
@@ -318,13 +323,19 @@ class SphSolver:
             stp.begin_top(self.dt_max)
         updates = 0
         self.steps += 1
+        done = 0
         while stp.next_time() <= stop * (1.0 + 1e-12):
             updates += stp.substep()
+            done += 1
             if not stp.in_flight:
                 self.top_steps += 1
                 if abs(self.state.t - stop) <= 1e-12 * abs(stop):
                     self.state.t = stop  # land exactly on t_stop
                 break
+            if done >= SUBSTEPS_PER_CALL:
+                # hand control back mid-block (progress, signals, stopping rules)
+                self.t_drift = self.state.t
+                return updates
         self.t_drift = stop if stp.in_flight else self.state.t
         return updates
 

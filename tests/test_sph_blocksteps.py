@@ -118,3 +118,13 @@ def test_predicted_state_is_the_drift_of_the_last_substep():
     p_sync = float(np.sum(m * st.vel[:, 0])) * scale
     assert abs(p_sync - p_x) > 1e-9 * p_abs  # the check can tell the two states apart
     assert st.pos is not pos  # the state itself is not drifted
+
+
+def test_step_calls_cut_short_change_nothing(monkeypatch):
+    """A step() call that returns mid-block (SUBSTEPS_PER_CALL) resumes bit for bit."""
+    from sph import simulation
+
+    whole, up_whole = run_collapse_solver(800)
+    monkeypatch.setattr(simulation, "SUBSTEPS_PER_CALL", 1)
+    cut, up_cut = run_collapse_solver(800)
+    assert cut == whole and up_cut == up_whole
