@@ -16,7 +16,7 @@ _BB93_OUT = ("output.snapshot_every=0.01", "output.snapshot_from=1.0")
 #: The bar runs: every 0.005 t_ff from 1.25 t_ff on (the case's own cadence).
 _BAR_OUT = ("output.snapshot_every=0.005", "output.snapshot_from=1.25")
 #: Fig. 2 runs end once the runaway collapse is plain [g/cm^3].
-BB79_RHO_STOP = 1e-10
+BB79_RHO_STOP = 2e-11
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ def _runs(n_low: int, n_mid: int, n_3: int, n_4: int, n_high: int, n_bb79: int,
 FULL = _runs(10_000, 20_000, 30_000, 40_000, 80_000, 8_000, 80_000,
              ("grid.mirror_z=true",))
 #: Every figure at reduced resolution, about 20 minutes on two cores.
-QUICK = _runs(4_000, 8_000, 10_000, 12_000, 16_000, 2_000, 16_000,
+QUICK = _runs(4_000, 8_000, 10_000, 12_000, 16_000, 2_000, 8_000,
               ("grid.base_cells=32", "grid.levels=2", "grid.sub_nx=64", "grid.sub_ny=64",
                "grid.sub_nz=32", "grid.mirror_z=true"))
 

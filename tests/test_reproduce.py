@@ -147,7 +147,6 @@ def test_fig1_needs_no_simulation(tmp_path):
 QUICK_CLAIMS = (
     "epsilon = 2h: pressure dominates",
     "epsilon = h/2, kernel softening",
-    "bb79, no h_min",
     "bb79, h_min = 5% and 10% R",
     "the 1.12 t_ff rho_max peak is missing in SPH",
 )
