@@ -96,9 +96,13 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
         u = resource.getrusage(resource.RUSAGE_SELF)
         cpu = (u.ru_utime - usage0.ru_utime) + (u.ru_stime - usage0.ru_stime)
         prev = writer.previous_status
-        return {"cpu_s": cpu + float(prev.get("cpu_s", 0.0)),
-                "peak_rss_mb": max(u.ru_maxrss / 1024.0, float(prev.get("peak_rss_mb", 0.0))),
-                "setup_s": setup_s}
+        out = {"cpu_s": cpu + float(prev.get("cpu_s", 0.0)),
+               "peak_rss_mb": max(u.ru_maxrss / 1024.0, float(prev.get("peak_rss_mb", 0.0))),
+               "setup_s": setup_s}
+        # the solver's own split of its step time, summed over resumed parts
+        for k, v in getattr(sim, "timing", {}).items():
+            out[k] = float(v) + float(prev.get(k, 0.0))
+        return out
 
     try:
         summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream,
@@ -126,7 +130,11 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
               file=sys.stderr)
         return EXIT_FAILED
     note = summary["stopped"] or f"wall {summary['wall_s']:.1f} s, {summary['steps']} steps"
-    writer.close("complete", note, {**cost(), "steps": summary["steps"],
+    final = cost()
+    split = {k: v for k, v in final.items() if k.endswith("_seconds")}
+    if split:
+        writer.log("time split: " + ", ".join(f"{k[:-8]} {v:.1f} s" for k, v in split.items()))
+    writer.close("complete", note, {**final, "steps": summary["steps"],
                                     "updates": summary["updates"]})
     if stream is not None:
         print(f"{solver}: done, t/t_ff = {summary['t_tff']:.4f}, {summary['steps']} steps, "

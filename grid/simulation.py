@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -278,6 +279,9 @@ class GridSimulation:
         self._jeans: dict[str, float] = {}
         self._events: list[str] = []
         self.poisson = None  # the NestedPoisson behind ``gravity`` (warm start in checkpoints)
+        #: wall seconds spent in each part of the steps so far (whole-run profile)
+        self.timing = {"time_step_seconds": 0.0, "source_seconds": 0.0,
+                       "transport_seconds": 0.0, "gravity_seconds": 0.0}
         restrict(self.levels)
         fill_ghosts(self.levels, self.boundaries)
         self._solve_gravity()
@@ -313,11 +317,14 @@ class GridSimulation:
         """
         big = max(lev.cells for lev in self.levels) >= PARALLEL_MIN_CELLS
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if big else 1)
+        t0 = time.perf_counter()
         dt = min(self.time_step(), t_stop - self.t)
         if not dt > 0:
             raise ValueError(f"no time left to step: t = {self.t}, t_stop = {t_stop}")
+        t1 = time.perf_counter()
         for lev, heat in zip(self.levels, self.heat):
             source_step(lev, dt, self.eos, heat, self.viscosity)
+        t2 = time.perf_counter()
         for m, axis in enumerate(sweep_order(self.steps)):
             # the source step changed only velocities: the density ghosts are still valid
             fill_ghosts(self.levels, self.boundaries, names=VELOCITIES if m == 0 else
@@ -334,7 +341,13 @@ class GridSimulation:
         self.t += dt
         self.dt = dt
         self.steps += 1
+        t3 = time.perf_counter()
         self._solve_gravity()
+        tm = self.timing
+        tm["time_step_seconds"] += t1 - t0
+        tm["source_seconds"] += t2 - t1
+        tm["transport_seconds"] += t3 - t2
+        tm["gravity_seconds"] += time.perf_counter() - t3
         self.rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()

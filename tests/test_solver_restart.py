@@ -1,5 +1,6 @@
 """Restart equivalence and real interruption of the real solvers."""
 
+import json
 import os
 import signal
 import subprocess
@@ -49,6 +50,14 @@ def test_stop_and_resume_is_bitwise_identical(tmp_path, solver):
     for v in a.data_vars:
         if v != "wall_s":
             np.testing.assert_array_equal(a[v].values, b[v].values, err_msg=v)
+    # the whole-run time split is in status.json, summed over the resumed parts
+    full = json.loads((tmp_path / "full" / "status.json").read_text())
+    part = json.loads((tmp_path / "part" / "status.json").read_text())
+    split = {k: v for k, v in full.items() if k.endswith("_seconds")}
+    assert split.get("gravity_seconds", 0) > 0 and len(split) >= 4
+    assert sum(split.values()) <= float(a["wall_s"].values[-1]) + 1e-6
+    assert part["gravity_seconds"] > 0 and set(split) <= set(part)
+    assert "time split: " in (tmp_path / "full" / "run.log").read_text()
 
 
 SCRIPT = """
