@@ -26,6 +26,8 @@ from cases.spec import CaseSpec, load_case
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, time_lag
 
+#: prctl(2) option: the signal a process gets when its parent dies.
+PR_SET_PDEATHSIG = 1
 #: The event whose timing the Jeans check refers to: rho_max first reaching this [g/cm^3].
 EVENT_DENSITY = 1e-14
 
@@ -71,8 +73,24 @@ def job_done(job: Job, until: float | None) -> bool:
     return st.get("t_tff", 0.0) >= until - 1e-9
 
 
+def _die_with_parent() -> None:
+    """Ask Linux to send this worker SIGTERM when the study process dies, so that an
+    orphaned run checkpoints and stops instead of running on unseen (no-op elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[str, int]:
     """Worker: run (or resume) one job quietly, its output going to the run's log."""
+    _die_with_parent()
     import numba
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))

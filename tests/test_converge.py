@@ -53,3 +53,44 @@ def test_plan_jobs(tmp_path):
     jobs = plan_jobs(["eos.cs=2e4"], [10000, 20000], [0, 1], tmp_path)
     assert [j.folder.name for j in jobs] == ["sph-N10000", "sph-N20000", "grid-L0", "grid-L1"]
     assert jobs[0].overrides == ("eos.cs=2e4", "sph.n_particles=10000")
+
+
+ORPHAN_SCRIPT = """
+from pathlib import Path
+from compare.converge import Job, run_study
+job = Job("sph", "N=8000", ("sph.n_particles=8000", "output.checkpoint_every_tff=0.05"),
+          Path({out!r}), case="bb93")
+run_study("bb93", [job], 1.3, 1)
+"""
+
+
+def test_a_worker_whose_study_dies_checkpoints_and_stops(tmp_path):
+    """Killing the study process (SIGKILL, no clean-up) must not leave its run going."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    parent = subprocess.Popen([sys.executable, "-c", ORPHAN_SCRIPT.format(out=str(out))],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    status = out / "status.json"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if list(out.glob("checkpoints/*.h5")):  # the run is under way
+            break
+        time.sleep(0.2)
+    else:
+        parent.kill()
+        pytest.fail("the worker's run never started")
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        st = json.loads(status.read_text())
+        if st["state"] != "running":
+            break
+        time.sleep(0.2)
+    assert st["state"] == "interrupted" and st["t_tff"] < 1.3
+    assert list((out / "checkpoints").glob("*.h5"))
