@@ -25,8 +25,9 @@ FRAGMENT_DENSITY = 1e-13
 RUNAWAY_DENSITY = 1e-11
 #: Window [t_ff] where the grid's 1.12 t_ff peak is looked for.
 PEAK_WINDOW = (1.05, 1.18)
-#: A peak counts when rho_max then falls by at least this factor.
-PEAK_DROP = 0.9
+#: A peak counts when rho_max then falls below this fraction of it (a 5% dip is far
+#: above the scatter of rho_max between outputs).
+PEAK_DROP = 0.95
 
 
 @dataclass
@@ -56,9 +57,10 @@ def _fragments(run: Run, t: float) -> int | None:
     return fragments_in_snapshot(snap, default_window(run.spec.cloud.radius)).count
 
 
-def local_peak(run: Run, window=PEAK_WINDOW) -> float | None:
-    """Time [t_ff] of a rho_max maximum inside ``window`` after which rho_max falls below
-    ``PEAK_DROP`` of it before rising again past it; None if there is none."""
+def peak_and_dip(run: Run, window=PEAK_WINDOW) -> tuple[float, float] | None:
+    """(time [t_ff], dip fraction) of the first rho_max maximum inside ``window`` after
+    which rho_max falls below ``PEAK_DROP`` of it before rising past it again; the dip
+    fraction is the lowest rho_max of that dip over the peak.  None if there is none."""
     t = run.series["t_tff"].values
     r = run.series["rho_max"].values
     sel = np.nonzero((t >= window[0]) & (t <= window[1]))[0]
@@ -68,8 +70,14 @@ def local_peak(run: Run, window=PEAK_WINDOW) -> float | None:
             back = np.nonzero(later > r[k])[0]
             stop = back[0] if back.size else later.size
             if stop and later[:stop].min() < PEAK_DROP * r[k]:
-                return float(t[k])
+                return float(t[k]), float(later[:stop].min() / r[k])
     return None
+
+
+def local_peak(run: Run, window=PEAK_WINDOW) -> float | None:
+    """Time [t_ff] of the :func:`peak_and_dip` peak, None if there is none."""
+    found = peak_and_dip(run, window)
+    return None if found is None else found[0]
 
 
 def _window_change(run: Run, var: str, window=QUASI_STATIC_WINDOW) -> float | None:
@@ -164,8 +172,10 @@ def grid_claims(runs: dict[str, Run]) -> list[Claim]:
     t_min = float(t[early][rc[early].argmin()])
     c[0].measured = f"min rho_cen / rho_cen(0) = {ratio:.3f} at t = {t_min:.2f}"
     c[0].verdict = _verdict(ratio < 0.95)
-    tp = local_peak(g)
-    c[1].measured = f"peak at {_fmt(tp)}" if tp is not None else "no peak in 1.05-1.18"
+    pk = peak_and_dip(g)
+    tp = None if pk is None else pk[0]
+    c[1].measured = (f"peak at {tp:.3f}, then down to {pk[1]:.2f} of it" if pk is not None
+                     else "no peak in 1.05-1.18")
     c[1].verdict = _verdict(tp is not None and abs(tp - 1.12) <= 0.02)
     d = _window_change(g, "rho_cen")
     c[2].measured = f"{_fmt(d, '{:+.2f}')} dex"
@@ -208,9 +218,10 @@ def sph_claims(runs: dict[str, Run], n_high: str = "sph-high") -> list[Claim]:
                          f"SPH {_fmt(ds_, '{:+.2f}')} dex")
         c[2].verdict = _verdict(rms is not None and rms < 0.1)
     if hi is not None:
-        tp = local_peak(hi)
-        c[1].measured = "no peak" if tp is None else f"peak at {tp:.3f}"
-        c[1].verdict = _verdict(tp is None)
+        pk = peak_and_dip(hi)
+        c[1].measured = ("no peak" if pk is None else
+                         f"peak at {pk[0]:.3f}, then down to {pk[1]:.2f} of it")
+        c[1].verdict = _verdict(pk is None)
         lags = []
         for k in ("sph-3e4", "sph-4e4"):
             if k in runs:
