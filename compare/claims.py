@@ -21,6 +21,9 @@ from .report import rho_crit_crossing, snapshot_near
 
 #: rho_max [g/cm^3] taken as "a fragment has formed" when timing the binary.
 FRAGMENT_DENSITY = 1e-13
+#: Time [t_ff] at which the rho > rho_crit region is compared with the fragments
+#: (the binary has formed at every N that forms one).
+CRIT_REGION_TIME = 1.26
 #: rho_max [g/cm^3] taken as the runaway of Fig. 2.
 RUNAWAY_DENSITY = 1e-11
 #: Window [t_ff] where the grid's 1.12 t_ff peak is looked for.
@@ -48,6 +51,11 @@ class Claim:
 
 def _fmt(v, spec="{:.3f}") -> str:
     return "-" if v is None else spec.format(v)
+
+
+def _count(n: int | None) -> str:
+    """'3 fragments', '1 fragment', or '- fragments' when there is no snapshot."""
+    return "- fragments" if n is None else f"{n} fragment{'' if n == 1 else 's'}"
 
 
 def _fragments(run: Run, t: float) -> int | None:
@@ -182,10 +190,10 @@ def grid_claims(runs: dict[str, Run]) -> list[Claim]:
     c[2].verdict = _verdict(d is not None and abs(d) < 0.15)
     tf = crossing_time(ds, "rho_max", FRAGMENT_DENSITY)
     n126 = _fragments(g, 1.26)
-    c[3].measured = f"t = {_fmt(tf)}; {n126 if n126 is not None else '-'} fragments at 1.26"
+    c[3].measured = f"t = {_fmt(tf)}; {_count(n126)} at 1.26"
     c[3].verdict = _verdict(tf is not None and 1.19 <= tf <= 1.27 and n126 == 2)
     n129 = _fragments(g, 1.29)
-    c[4].measured = f"{n129 if n129 is not None else '-'} fragments at 1.29"
+    c[4].measured = f"{_count(n129)} at 1.29"
     c[4].verdict = _verdict(n129 is not None and n129 > 2)
     c[4].note = "the paper's bar fragments appear after 1.29 t_ff in its grid run"
     return c
@@ -202,8 +210,12 @@ def sph_claims(runs: dict[str, Run], n_high: str = "sph-high") -> list[Claim]:
          Claim("7", "N = 2e4 just resolves the binary", "2 fragments at 1.26"),
          Claim("6", "N = 1e4 fails: a bar/spindle instead of a binary", "1 fragment at 1.24"),
          Claim("5, 6", "N = 1e4 passes rho_crit ~1.10-1.15 t_ff", "1.10-1.15"),
-         Claim("4", "N >= 3e4: rho_crit broken only inside the fragments",
-               "crossing after ~1.20, mass fraction small")]
+         Claim("4", "N >= 3e4: rho > rho_crit only inside the fragments",
+               f"at {CRIT_REGION_TIME} t_ff: mass above rho_crit < mass in fragments"),
+         Claim("7", "N = 2e4: the rho > rho_crit region holds both fragments and the gas "
+               "between them", "mass above rho_crit > mass in fragments"),
+         Claim("6", "N = 1e4: rho > rho_crit over most of the centre after ~1.16 t_ff",
+               "mass above rho_crit > mass in fragments")]
     g, hi = runs.get("grid"), runs.get(n_high)
     if g is not None and hi is not None:
         lag = crossing_time(hi.series, "rho_max", FRAGMENT_DENSITY)
@@ -233,27 +245,43 @@ def sph_claims(runs: dict[str, Run], n_high: str = "sph-high") -> list[Claim]:
             c[3].verdict = _verdict(all(x is not None and abs(x) < 0.01 for x in lags))
     if "sph-mid" in runs:
         n = _fragments(runs["sph-mid"], 1.26)
-        c[4].measured = f"{'-' if n is None else n} fragments at 1.26"
+        c[4].measured = f"{_count(n)} at 1.26"
         c[4].verdict = _verdict(n == 2)
     if "sph-low" in runs:
         lo = runs["sph-low"]
         n = _fragments(lo, 1.24)
-        c[5].measured = f"{'-' if n is None else n} fragments at 1.24"
+        c[5].measured = f"{_count(n)} at 1.24"
         c[5].verdict = _verdict(n is not None and n < 2)
         t, frac = rho_crit_crossing(lo)
         c[6].measured = f"t = {_fmt(t)}"
         c[6].verdict = _verdict(t is not None and 1.08 <= t <= 1.17)
-    worst = []
-    for k in ("sph-3e4", "sph-4e4", "sph-high"):
-        if k in runs:
-            t, frac = rho_crit_crossing(runs[k])
-            worst.append((k, t, frac))
-    if worst:
-        c[7].measured = "; ".join(f"{k}: t = {_fmt(t)}, fraction {_fmt(f, '{:.1e}')}"
-                                  for k, t, f in worst)
-        c[7].verdict = _verdict(all(t is None or (t >= 1.18 and (f or 0) < 0.01)
-                                    for _, t, f in worst))
+    region = {k: crit_region(runs[k]) for k in ("sph-3e4", "sph-4e4", "sph-high", "sph-mid",
+                                                "sph-low") if k in runs}
+    high = [(k, v) for k, v in region.items() if k in ("sph-3e4", "sph-4e4", "sph-high")
+            and v is not None]
+    if high:
+        c[7].measured = "; ".join(f"{k}: {a:.3f} vs {f:.3f} of M" for k, (a, f) in high)
+        c[7].verdict = _verdict(all(a < f for _, (a, f) in high))
+    for row, key in ((c[8], "sph-mid"), (c[9], "sph-low")):
+        if region.get(key) is not None:
+            a, f = region[key]
+            row.measured = f"{a:.3f} vs {f:.3f} of M"
+            row.verdict = _verdict(a > f)
     return c
+
+
+def crit_region(run: Run, t: float | None = None) -> tuple[float, float] | None:
+    """(mass above rho_crit, mass in fragments), each as a fraction of the cloud mass, at
+    ``t`` [t_ff] (default ``CRIT_REGION_TIME``); None without a snapshot there."""
+    t = CRIT_REGION_TIME if t is None else t
+    snap = snapshot_near(run, t)
+    ds = run.series
+    if snap is None or "mass_above_rho_crit" not in ds:
+        return None
+    k = int(np.argmin(np.abs(ds["t_tff"].values - t)))
+    mass = float(ds["mass"].values[k])
+    frag = fragments_in_snapshot(snap, default_window(run.spec.cloud.radius))
+    return float(ds["mass_above_rho_crit"].values[k]) / mass, float(frag.mass.sum()) / mass
 
 
 def softening_claims(runs: dict[str, Run]) -> list[Claim]:
@@ -264,7 +292,7 @@ def softening_claims(runs: dict[str, Run]) -> list[Claim]:
                    "fragments at 1.29 t_ff", "4")
         if key in runs:
             n = _fragments(runs[key], 1.29)
-            cl.measured = f"{'-' if n is None else n} fragments at 1.29"
+            cl.measured = f"{_count(n)} at 1.29"
             cl.verdict = _verdict(n == 4)
         c.append(cl)
     return c
