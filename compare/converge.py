@@ -90,6 +90,7 @@ def _die_with_parent() -> None:
 
 def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[str, int]:
     """Worker: run (or resume) one job quietly, its output going to the run's log."""
+    parent = os.getppid()
     _die_with_parent()
     import numba
 
@@ -102,6 +103,8 @@ def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[st
     with open(job.folder / "stdout.log", "a") as fh:
         code = run_case(_solver_module(job.solver), spec, job.solver, job.folder, until=until,
                         resume=True, stream=fh)
+    if os.getppid() != parent:  # orphaned: nobody will collect the result or send more work
+        os._exit(code)
     return job.label, code
 
 

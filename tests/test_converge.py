@@ -84,6 +84,8 @@ def test_a_worker_whose_study_dies_checkpoints_and_stops(tmp_path):
     else:
         parent.kill()
         pytest.fail("the worker's run never started")
+    children = _children(parent.pid)
+    assert children, "the study started no worker process"
     os.kill(parent.pid, signal.SIGKILL)
     parent.wait()
     deadline = time.time() + 60
@@ -94,3 +96,19 @@ def test_a_worker_whose_study_dies_checkpoints_and_stops(tmp_path):
         time.sleep(0.2)
     assert st["state"] == "interrupted" and st["t_tff"] < 1.3
     assert list((out / "checkpoints").glob("*.h5"))
+    # and the worker process itself is gone (it does not wait for work that never comes)
+    deadline = time.time() + 30
+    while time.time() < deadline and any(os.path.exists(f"/proc/{p}") for p in children):
+        time.sleep(0.2)
+    assert not [p for p in children if os.path.exists(f"/proc/{p}")]
+
+
+def _children(pid: int) -> list[int]:
+    """PIDs of the live children of ``pid`` (Linux /proc)."""
+    import os
+
+    out = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{task}/children") as fh:
+            out += [int(c) for c in fh.read().split()]
+    return out
