@@ -224,6 +224,10 @@ def sph_claims(runs: dict[str, Run], n_high: str = "sph-high") -> list[Claim]:
             d = lag - tg
             c[0].measured = f"{d:+.3f} t_ff at rho_max = {FRAGMENT_DENSITY:g}"
             c[0].verdict = _verdict(0.0 <= d <= 0.04)
+        else:
+            missing = " and ".join(n for n, t in (("grid", tg), ("SPH", lag)) if t is None)
+            c[0].measured = f"{missing} never reached rho_max = {FRAGMENT_DENSITY:g}"
+            c[0].verdict = "disagree"
         rms = rms_log_difference(hi.series, g.series, "rho_cen", QUASI_STATIC_WINDOW)
         dg, ds_ = _window_change(g, "rho_cen"), _window_change(hi, "rho_cen")
         c[2].measured = (f"RMS {_fmt(rms, '{:.2f}')} dex; change grid {_fmt(dg, '{:+.2f}')}, "

@@ -165,3 +165,11 @@ def test_quick_reproduction(tmp_path):
         assert row["verdict"] == "agree", row
     assert all(r["verdict"] != "not run" for r in rows.values())
     assert Path(out / "manifest.json").exists()
+
+
+def test_a_claim_whose_event_never_happens_disagrees(tmp_path):
+    """Runs that exist but never reach the event are a disagreement, not 'not run'."""
+    grid = read_run(write_run(tmp_path / "g", "grid", t_end=1.1))  # stops below 1e-13
+    sph = read_run(_series(tmp_path / "s", "sph", shift=0.02))
+    row = cl.sph_claims({"grid": grid, "sph-high": sph})[0]
+    assert row.verdict == "disagree" and "grid never reached" in row.measured
