@@ -95,7 +95,7 @@ def _runs(n_low: int, n_mid: int, n_3: int, n_4: int, n_high: int, n_bb79: int,
 #: mirror-symmetric about the equator, and so is every later one up to round-off).
 FULL = _runs(10_000, 20_000, 30_000, 40_000, 80_000, 8_000, 80_000,
              ("grid.mirror_z=true",))
-#: Every figure at reduced resolution, about 20 minutes on two cores.
+#: Every figure at reduced resolution: 6.5 minutes on two idle cores.
 QUICK = _runs(4_000, 8_000, 10_000, 12_000, 16_000, 2_000, 8_000,
               ("grid.base_cells=32", "grid.levels=2", "grid.sub_nx=64", "grid.sub_ny=64",
                "grid.sub_nz=32", "grid.mirror_z=true"))

@@ -165,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "claims")
     s.add_argument("paper", choices=("bb97",), help="bb97: Bate & Burkert (1997)")
     s.add_argument("--quick", action="store_true",
-                   help="every figure at reduced resolution (about 20 minutes)")
+                   help="every figure at reduced resolution (about 7 minutes on 2 idle cores)")
     s.add_argument("--only", default=None, metavar="FIGS",
                    help="only these figures, e.g. fig5,fig3 (default: all)")
     s.add_argument("--workers", type=_positive_int, default=1, metavar="K",
