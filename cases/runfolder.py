@@ -180,8 +180,40 @@ def folder_holds_run(path: Path) -> bool:
     return (path / "run.toml").exists() or (path / "series.nc").exists()
 
 
+#: The lock file a writer holds (an advisory flock) for as long as it writes the folder.
+LOCK_FILE = "run.lock"
+
+
+def lock_folder(path: Path):
+    """Take the folder's exclusive lock or raise :class:`RunFolderError` naming its holder.
+
+    The lock is an advisory ``flock`` on ``run.lock``: the kernel drops it when the
+    holder exits, however it exits, so a killed run never leaves a stale lock.
+    Returns the open lock file (closing it releases the lock).
+    """
+    import fcntl
+
+    fh = open(path / LOCK_FILE, "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = fh.read().strip() or "?"
+        fh.close()
+        raise RunFolderError(f"{path} is being written by another process (pid {holder}); "
+                             "wait for it or stop it first") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(str(os.getpid()))
+    fh.flush()
+    return fh
+
+
 class RunWriter:
-    """Writes one run folder: run.toml at creation, series rows, snapshots, log, status."""
+    """Writes one run folder: run.toml at creation, series rows, snapshots, log, status.
+
+    A writer holds the folder's lock (:func:`lock_folder`) from creation or resume
+    until :meth:`close`, so two processes never write one folder."""
 
     def __init__(self, path: str | Path, spec: CaseSpec, solver: str, resolution: str,
                  attrs: dict[str, Any] | None = None, command: list[str] | None = None,
@@ -194,6 +226,7 @@ class RunWriter:
                 f"{self.path} already holds a run; use --force to overwrite it or --resume "
                 "to continue it")
         self.path.mkdir(parents=True, exist_ok=True)
+        self._lock = lock_folder(self.path)
         (self.path / "snapshots").mkdir(exist_ok=True)
         if force:
             for stale in ("series.nc", "status.json"):
@@ -239,6 +272,7 @@ class RunWriter:
                     f"{k} ({a!r} there, {b!r} requested)" for k, a, b in diff))
         self = cls.__new__(cls)
         self.path = path
+        self._lock = lock_folder(path)
         self.spec = spec
         self.solver = meta["run"]["solver"]
         self.resolution = meta["run"]["resolution"]
@@ -343,6 +377,7 @@ class RunWriter:
         self.set_status(state, t, message, extra)
         self.log(f"run {state}{': ' + message if message else ''}")
         self._log.close()
+        self._lock.close()
 
 
 @dataclass

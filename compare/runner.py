@@ -91,6 +91,7 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
                   file=stream)
     t_tff = spec.time.t_ff_quoted
     usage0 = resource.getrusage(resource.RUSAGE_SELF)
+    timing0 = dict(getattr(sim, "timing", {}))  # the set-up's share is not the run's
 
     def cost() -> dict:
         u = resource.getrusage(resource.RUSAGE_SELF)
@@ -101,7 +102,7 @@ def run_case(module, spec: CaseSpec, solver: str, out: Path, *, until: float | N
                "setup_s": setup_s}
         # the solver's own split of its step time, summed over resumed parts
         for k, v in getattr(sim, "timing", {}).items():
-            out[k] = float(v) + float(prev.get(k, 0.0))
+            out[k] = float(v) - float(timing0.get(k, 0.0)) + float(prev.get(k, 0.0))
         return out
 
     try:

@@ -135,3 +135,28 @@ def test_toml_dumps_roundtrip():
     data = {"a": 1, "b": {"c": 2.5, "d": "x y", "e": [1.0, 2.0], "f": True,
                           "g": {"h": 1e-300}}}
     assert tomllib.loads(toml_dumps(data)) == data
+
+
+def test_a_folder_is_written_by_one_process_at_a_time(tmp_path, spec):
+    """A second writer (new or resuming) is refused while the first holds the folder;
+    once it closes, the folder can be resumed."""
+    import subprocess
+    import sys
+
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=100", attrs={"rho_crit": 1.0})
+    w.append({k: 1.0 for k in SERIES_VARIABLES} | {"t": 0.0, "t_tff": 0.0, "wall_s": 0.0})
+    code = ("import sys; from pathlib import Path; from cases.runfolder import RunWriter, "
+            "RunFolderError; from cases.spec import load_case\n"
+            "spec = load_case('bb93', ['output.every=0.1', 'output.snapshot_every=0.2'])\n"
+            "try:\n    RunWriter.resume(Path(sys.argv[1]), spec, 0.0, 0)\n"
+            "except RunFolderError as e:\n    print(e); sys.exit(3)\n")
+    other = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r")],
+                           capture_output=True, text=True)
+    assert other.returncode == 3 and "being written by another process" in other.stdout
+    assert str(__import__("os").getpid()) in other.stdout
+    with pytest.raises(RunFolderError, match="another process"):
+        RunWriter(tmp_path / "r", spec, "sph", "N=100", force=True)
+    w.close()
+    again = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r")],
+                           capture_output=True, text=True)
+    assert again.returncode == 0, again.stdout + again.stderr
