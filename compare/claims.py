@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from cases.runfolder import Run
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, value_at
 from .fields import default_window
-from .fragments import fragments_in_snapshot
+from .fragments import Fragments, fragments_in_snapshot
 from .report import rho_crit_crossing, snapshot_near
 
 #: rho_max [g/cm^3] taken as "a fragment has formed" when timing the binary.
@@ -58,11 +59,24 @@ def _count(n: int | None) -> str:
     return "- fragments" if n is None else f"{n} fragment{'' if n == 1 else 's'}"
 
 
-def _fragments(run: Run, t: float) -> int | None:
+@lru_cache(maxsize=64)
+def _snapshot_fragments(path: str, mtime: float, radius: float) -> Fragments:
+    """The fragments of one snapshot on the default window (several claims ask for the
+    same snapshot: it is deposited once)."""
+    return fragments_in_snapshot(path, default_window(radius))
+
+
+def fragments_near(run: Run, t: float) -> Fragments | None:
+    """The fragments in the run's snapshot nearest ``t`` [t_ff], None without one."""
     snap = snapshot_near(run, t)
     if snap is None:
         return None
-    return fragments_in_snapshot(snap, default_window(run.spec.cloud.radius)).count
+    return _snapshot_fragments(str(snap), snap.stat().st_mtime, run.spec.cloud.radius)
+
+
+def _fragments(run: Run, t: float) -> int | None:
+    found = fragments_near(run, t)
+    return None if found is None else found.count
 
 
 def peak_and_dip(run: Run, window=PEAK_WINDOW) -> tuple[float, float] | None:
@@ -122,11 +136,9 @@ def fig1_claims(ratios: dict | None) -> list[Claim]:
         rows[0].verdict = "agree"
     else:
         rows[0].verdict = "partly" if between else "disagree"
-        rows[0].note = ("below 1 by up to a factor " f"{1 / lo:.1f}"
-                        + (", though always between the epsilon = 2h and h/2 curves"
-                           if between else "")
-                        + "; the value depends on how the clump's density is defined "
-                        "(docs/sph_gravity.md)")
+        where = ", though always between the epsilon = 2h and h/2 curves" if between else ""
+        rows[0].note = (f"below 1 by up to a factor {1 / lo:.1f}{where}; the value depends "
+                        "on how the clump's density is defined (docs/sph_gravity.md)")
     mx = max(ratios[f"{s}_eps2h"]["max_r_lt_1.5h"] for s in ("plummer", "kernel"))
     rows[1].measured = f"max {mx:.2f}"
     rows[1].verdict = _verdict(mx < 1.0)
@@ -218,14 +230,14 @@ def sph_claims(runs: dict[str, Run], n_high: str = "sph-high") -> list[Claim]:
                "mass above rho_crit > mass in fragments")]
     g, hi = runs.get("grid"), runs.get(n_high)
     if g is not None and hi is not None:
-        lag = crossing_time(hi.series, "rho_max", FRAGMENT_DENSITY)
+        ts = crossing_time(hi.series, "rho_max", FRAGMENT_DENSITY)
         tg = crossing_time(g.series, "rho_max", FRAGMENT_DENSITY)
-        if lag is not None and tg is not None:
-            d = lag - tg
+        if ts is not None and tg is not None:
+            d = ts - tg
             c[0].measured = f"{d:+.3f} t_ff at rho_max = {FRAGMENT_DENSITY:g}"
             c[0].verdict = _verdict(0.0 <= d <= 0.04)
         else:
-            missing = " and ".join(n for n, t in (("grid", tg), ("SPH", lag)) if t is None)
+            missing = " and ".join(n for n, t in (("grid", tg), ("SPH", ts)) if t is None)
             c[0].measured = f"{missing} never reached rho_max = {FRAGMENT_DENSITY:g}"
             c[0].verdict = "disagree"
         rms = rms_log_difference(hi.series, g.series, "rho_cen", QUASI_STATIC_WINDOW)
@@ -278,13 +290,12 @@ def crit_region(run: Run, t: float | None = None) -> tuple[float, float] | None:
     """(mass above rho_crit, mass in fragments), each as a fraction of the cloud mass, at
     ``t`` [t_ff] (default ``CRIT_REGION_TIME``); None without a snapshot there."""
     t = CRIT_REGION_TIME if t is None else t
-    snap = snapshot_near(run, t)
+    frag = fragments_near(run, t)
     ds = run.series
-    if snap is None or "mass_above_rho_crit" not in ds:
+    if frag is None or "mass_above_rho_crit" not in ds:
         return None
     k = int(np.argmin(np.abs(ds["t_tff"].values - t)))
     mass = float(ds["mass"].values[k])
-    frag = fragments_in_snapshot(snap, default_window(run.spec.cloud.radius))
     return float(ds["mass_above_rho_crit"].values[k]) / mass, float(frag.mass.sum()) / mass
 
 
