@@ -13,14 +13,11 @@ the cores takes twice the wall time but about the same CPU time.
 import argparse
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from cost_chart import plot_cost
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from cases.derived import grid_cell_count  # noqa: E402
-from cases.runfolder import read_run  # noqa: E402
+from cases.derived import grid_cell_count
+from cases.runfolder import read_run
 
 
 def row(path: Path, at: float | None) -> dict:
@@ -66,28 +63,11 @@ def main() -> None:
     p.add_argument("--at", type=float, default=None, help="time [t_ff] of the wall column")
     args = p.parse_args()
     rows = [row(r, args.at) for r in args.runs]
-    lines = [table(rows)]
-    fig, ax = plt.subplots(figsize=(5.5, 4.2))
-    for solver, marker, label in (("sph", "o", "SPH: particles"), ("grid", "s", "grid: cells")):
-        sel = [r for r in rows if r["solver"] == solver and r["cpu_per_tff"]]
-        if not sel:
-            continue
-        x = np.array([r["size"] for r in sel], dtype=float)
-        y = np.array([r["cpu_per_tff"] for r in sel])
-        text = label
-        if len(sel) >= 2:
-            slope = np.polyfit(np.log(x), np.log(y), 1)[0]
-            text += f" (slope {slope:.2f})"
-            lines.append(f"{solver}: CPU s per t_ff ~ size^{slope:.2f}")
-        order = np.argsort(x)
-        ax.loglog(x[order], y[order], marker + "-", label=text)
-    ax.set_xlabel("particles or cells")
-    ax.set_ylabel("CPU seconds per t_ff (whole run)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
     args.out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out / "run_costs.png", dpi=140)
+    points = {solver: [(r["size"], r["cpu_per_tff"]) for r in rows
+                       if r["solver"] == solver and r["cpu_per_tff"]] for solver in ("sph", "grid")}
+    slopes = plot_cost(points, "CPU seconds per t_ff (whole run)", args.out / "run_costs.png")
+    lines = [table(rows)] + [f"{s}: CPU s per t_ff ~ size^{p:.2f}" for s, p in slopes.items()]
     (args.out / "run_costs.txt").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
