@@ -140,6 +140,7 @@ def test_toml_dumps_roundtrip():
 def test_a_folder_is_written_by_one_process_at_a_time(tmp_path, spec):
     """A second writer (new or resuming) is refused while the first holds the folder;
     once it closes, the folder can be resumed."""
+    import os
     import subprocess
     import sys
 
@@ -153,7 +154,7 @@ def test_a_folder_is_written_by_one_process_at_a_time(tmp_path, spec):
     other = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r")],
                            capture_output=True, text=True)
     assert other.returncode == 3 and "being written by another process" in other.stdout
-    assert str(__import__("os").getpid()) in other.stdout
+    assert str(os.getpid()) in other.stdout
     with pytest.raises(RunFolderError, match="another process"):
         RunWriter(tmp_path / "r", spec, "sph", "N=100", force=True)
     w.close()

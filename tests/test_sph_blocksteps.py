@@ -124,7 +124,17 @@ def test_step_calls_cut_short_change_nothing(monkeypatch):
     """A step() call that returns mid-block (SUBSTEPS_PER_CALL) resumes bit for bit."""
     from sph import simulation
 
+    calls = []
+    step = simulation.SphSolver.step
+
+    def counted(self, t_stop):
+        calls.append(t_stop)
+        return step(self, t_stop)
+
+    monkeypatch.setattr(simulation.SphSolver, "step", counted)
     whole, up_whole = run_collapse_solver(800)
+    n_whole = len(calls)
     monkeypatch.setattr(simulation, "SUBSTEPS_PER_CALL", 1)
     cut, up_cut = run_collapse_solver(800)
+    assert len(calls) - n_whole > n_whole  # the cut run did return mid-block
     assert cut == whole and up_cut == up_whole
