@@ -3,6 +3,15 @@
 Conventions as in ``sph.softening``: a source of mass m adds ``-G m F r_vec``
 to the acceleration and ``-G m phi`` to the potential of a target, with
 ``r_vec = x_target - x_source``.
+
+The far field of the tree walk (multipoles and unsoftened pairs) is summed in
+single precision: a group's sources are shifted to its centre and scaled by
+its cube side and the root mass, so every value is of order one and far from
+the float32 range limits; LLVM then evaluates ``1/sqrt`` with the packed
+reciprocal square root estimate and one Newton step and eight lanes per
+vector, twice the double-precision rate.  The relative error per term is
+~1e-7, far below the multipole truncation error (~1e-4).  Softened pairs
+(the close range) stay in double precision.
 """
 
 from __future__ import annotations
@@ -23,13 +32,14 @@ from .softening import (
 
 @njit(cache=True, inline="always")
 def _multipole(dx, dy, dz, soft2, m, qxx, qyy, qzz, qxy, qxz, qyz):
-    """Monopole + quadrupole field of a node at offset ``d = x - com``.
+    """Monopole + quadrupole field of a node at offset ``d = x - com`` (float32).
 
     The expansion of ``phi(|x - y|)`` about the centre of mass to second order
     is ``m phi0 + 1/2 [f1 tr(I) + f2 d.I.d]`` with ``I`` the second moments (``q..``)
     and ``f1 = phi'/s``, ``f2 = f1'/s``, ``f3 = f2'/s``.  For ``phi = 1/s`` with
     ``s^2 = d^2 + soft2`` (Newtonian for ``soft2 = 0``, Plummer otherwise) these
-    are ``-1/s^3, 3/s^5, -15/s^7``, so one code path serves both.
+    are ``-1/s^3, 3/s^5, -15/s^7``, so one code path serves both.  Every
+    argument is float32 in the group's scaled units (module docstring).
 
     Returns
     -------
@@ -38,21 +48,22 @@ def _multipole(dx, dy, dz, soft2, m, qxx, qyy, qzz, qxy, qxz, qyz):
         potential).
     """
     s2 = dx * dx + dy * dy + dz * dz + soft2
-    inv_s = s2 ** -0.5  # not np.sqrt: numba vectorises only the power form
+    inv_s = s2 ** np.float32(-0.5)  # the power form vectorises (packed rsqrt estimate)
     inv_s2 = inv_s * inv_s
     f1 = -inv_s * inv_s2
-    f2 = -3.0 * f1 * inv_s2
-    f3 = -5.0 * f2 * inv_s2
+    f2 = np.float32(-3.0) * f1 * inv_s2
+    f3 = np.float32(-5.0) * f2 * inv_s2
     tr = qxx + qyy + qzz
     ix = qxx * dx + qxy * dy + qxz * dz
     iy = qxy * dx + qyy * dy + qyz * dz
     iz = qxz * dx + qyz * dy + qzz * dz
     dqd = dx * ix + dy * iy + dz * iz
-    radial = m * f1 + 0.5 * f2 * tr + 0.5 * f3 * dqd
+    half = np.float32(0.5)
+    radial = m * f1 + half * f2 * tr + half * f3 * dqd
     gx = radial * dx + f2 * ix
     gy = radial * dy + f2 * iy
     gz = radial * dz + f2 * iz
-    phi = m * inv_s + 0.5 * (f1 * tr + f2 * dqd)
+    phi = m * inv_s + half * (f1 * tr + f2 * dqd)
     return gx, gy, gz, phi
 
 
@@ -151,11 +162,11 @@ def _interaction_lists(glo, ghi, g_hmax, next_node, is_leaf, com, bmax, r_open, 
 
 @njit(cache=True, inline="always")
 def _sum_multipoles(xi, yi, zi, soft2, cx, cy, cz, m, qxx, qyy, qzz, qxy, qxz, qyz):
-    """Sum of :func:`_multipole` over nodes held in contiguous 1-D arrays."""
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
+    """Sum of :func:`_multipole` over nodes held in contiguous float32 1-D arrays."""
+    ax = np.float32(0.0)
+    ay = np.float32(0.0)
+    az = np.float32(0.0)
+    phi = np.float32(0.0)
     for c in range(cx.shape[0]):
         gx, gy, gz, p = _multipole(xi - cx[c], yi - cy[c], zi - cz[c], soft2, m[c], qxx[c],
                                    qyy[c], qzz[c], qxy[c], qxz[c], qyz[c])
@@ -249,18 +260,31 @@ def _gather_leaf_particles(leaves, n_leaves, start, count, src_pos, src_mass, sr
     return out
 
 
+@njit(cache=True)
+def _scaled_rows(rows, cx, cy, cz, inv_l, inv_m):
+    """Rows x, y, z, m of ``rows`` (>= 4, n) shifted by ``c``, scaled, as float32 (4, n)."""
+    n = rows.shape[1]
+    out = np.empty((4, n), dtype=np.float32)
+    for c in range(n):
+        out[0, c] = (rows[0, c] - cx) * inv_l
+        out[1, c] = (rows[1, c] - cy) * inv_l
+        out[2, c] = (rows[2, c] - cz) * inv_l
+        out[3, c] = rows[3, c] * inv_m
+    return out
+
+
 @njit(cache=True, inline="always")
 def _sum_newtonian(xi, yi, zi, x, y, z, m):
-    """Unsoftened pair sums (grad phi, phi); every source must be at r > 0."""
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
+    """Unsoftened pair sums (grad phi, phi), float32; every source must be at r > 0."""
+    ax = np.float32(0.0)
+    ay = np.float32(0.0)
+    az = np.float32(0.0)
+    phi = np.float32(0.0)
     for c in range(x.shape[0]):
         rx = xi - x[c]
         ry = yi - y[c]
         rz = zi - z[c]
-        inv_r = (rx * rx + ry * ry + rz * rz) ** -0.5
+        inv_r = (rx * rx + ry * ry + rz * rz) ** np.float32(-0.5)
         p = m[c] * inv_r
         f = p * inv_r * inv_r
         ax -= f * rx
@@ -334,13 +358,13 @@ _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mass, src_h,
                       start, count, next_node, is_leaf, com, node_mass, quad, bmax, r_open,
-                      hmax, lo, hi, form, eps_fixed, G, acc, pot):
+                      hmax, lo, hi, cell, form, eps_fixed, G, acc, pot):
     """Fill ``acc[i]``, ``pot[i]`` for the targets, one tree walk per target group.
 
     Parameters
     ----------
     groups : (n_groups,) int64
-        Unused beyond its length; kept for diagnostics (group node of each group).
+        Group node of each group (its cube side scales the far-field sums).
     group_ptr : (n_groups + 1,) int64
         Group ``g`` holds ``targets[group_ptr[g]:group_ptr[g + 1]]``.
     targets : (M,) int64
@@ -351,6 +375,8 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
     src_pos, src_mass, src_h, start, ... : tree arrays (``sph.tree.Tree``)
     r_open : (n_nodes,)
         Opening radius of each node (``sph.gravity.opening_radius``).
+    cell : (n_nodes,)
+        Cube side of each node (``Tree.cell``).
     form, eps_fixed, G : see ``sph.gravity.tree_gravity``
     acc, pot : (N, 3), (N,)
         Output, written at the target rows only.
@@ -365,6 +391,8 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
     """
     n_nodes = start.shape[0]
     soft2 = eps_fixed * eps_fixed if form == FORM_PLUMMER else 0.0
+    m_unit = node_mass[0] if node_mass[0] > 0.0 else 1.0
+    inv_m = 1.0 / m_unit
     for g in prange(groups.shape[0]):
         a0 = group_ptr[g]
         a1 = group_ptr[g + 1]
@@ -385,47 +413,61 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
         nlist = np.empty(n_nodes, dtype=np.int64)
         nm, ns, nn = _interaction_lists(glo, ghi, g_hmax, next_node, is_leaf, com, bmax, r_open,
                                         hmax, lo, hi, form, eps_fixed, mlist, slist, nlist)
+        # far field in float32 about the group centre, lengths in units of its cube side
+        gcx = 0.5 * (glo[0] + ghi[0])
+        gcy = 0.5 * (glo[1] + ghi[1])
+        gcz = 0.5 * (glo[2] + ghi[2])
+        scale = max(cell[groups[g]], ghi[0] - glo[0], ghi[1] - glo[1], ghi[2] - glo[2])
+        inv_l = 1.0 / scale if scale > 0.0 else 1.0
+        far_unit = m_unit * inv_l * inv_l  # of grad phi; of phi: m_unit inv_l
+        soft2_s = np.float32(soft2 * inv_l * inv_l)
         # copy the sources into contiguous rows so the target loops vectorise
-        mb = np.empty((10, nm))
+        mb = np.empty((10, nm), dtype=np.float32)
         for c in range(nm):
             k = mlist[c]
-            mb[0, c] = com[k, 0]
-            mb[1, c] = com[k, 1]
-            mb[2, c] = com[k, 2]
-            mb[3, c] = node_mass[k]
+            mb[0, c] = (com[k, 0] - gcx) * inv_l
+            mb[1, c] = (com[k, 1] - gcy) * inv_l
+            mb[2, c] = (com[k, 2] - gcz) * inv_l
+            mb[3, c] = node_mass[k] * inv_m
             for q in range(6):
-                mb[4 + q, c] = quad[k, q]
+                mb[4 + q, c] = quad[k, q] * (inv_m * inv_l * inv_l)
         sb = _gather_leaf_particles(slist, ns, start, count, src_pos, src_mass, src_h)
-        nb = _gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass, src_h)
+        nb = _scaled_rows(_gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass,
+                                                 src_h), gcx, gcy, gcz, inv_l, inv_m)
         # the group's softened candidates are split again for chunks of targets:
         # particles outside every chunk member's softening region go Newtonian
         for c0 in range(a0, a1, CHUNK):
             c1 = min(c0 + CHUNK, a1)
             cs, cn = _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed)
+            cn = _scaled_rows(cn, gcx, gcy, gcz, inv_l, inv_m)
             for t in range(c0, c1):
                 i = targets[t]
                 xi = pos[i, 0]
                 yi = pos[i, 1]
                 zi = pos[i, 2]
                 hi_ = h[i]
-                ax, ay, az, phi = _sum_multipoles(xi, yi, zi, soft2, mb[0], mb[1], mb[2], mb[3],
-                                                  mb[4], mb[5], mb[6], mb[7], mb[8], mb[9])
-                bx, by, bz, bphi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, cs[0], cs[1],
-                                               cs[2], cs[3], cs[4], cs[5])
-                ax += bx
-                ay += by
-                az += bz
-                phi += bphi
-                bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, nb[0], nb[1], nb[2], nb[3])
-                ax += bx
-                ay += by
-                az += bz
-                phi += bphi
-                bx, by, bz, bphi = _sum_newtonian(xi, yi, zi, cn[0], cn[1], cn[2], cn[3])
-                ax += bx
-                ay += by
-                az += bz
-                phi += bphi
+                xs = np.float32((xi - gcx) * inv_l)
+                ys = np.float32((yi - gcy) * inv_l)
+                zs = np.float32((zi - gcz) * inv_l)
+                fx, fy, fz, fphi = _sum_multipoles(xs, ys, zs, soft2_s, mb[0], mb[1], mb[2],
+                                                   mb[3], mb[4], mb[5], mb[6], mb[7], mb[8],
+                                                   mb[9])
+                bx, by, bz, bphi = _sum_newtonian(xs, ys, zs, nb[0], nb[1], nb[2], nb[3])
+                fx += bx
+                fy += by
+                fz += bz
+                fphi += bphi
+                bx, by, bz, bphi = _sum_newtonian(xs, ys, zs, cn[0], cn[1], cn[2], cn[3])
+                fx += bx
+                fy += by
+                fz += bz
+                fphi += bphi
+                ax, ay, az, phi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, cs[0], cs[1],
+                                              cs[2], cs[3], cs[4], cs[5])
+                ax += far_unit * np.float64(fx)
+                ay += far_unit * np.float64(fy)
+                az += far_unit * np.float64(fz)
+                phi += m_unit * inv_l * np.float64(fphi)
                 phi -= mass[i] * pair_potential(0.0, hi_, hi_, form, eps_fixed)
                 acc[i, 0] = G * ax
                 acc[i, 1] = G * ay

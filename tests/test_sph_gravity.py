@@ -98,6 +98,28 @@ def test_active_subset_equals_full_and_leaves_other_rows():
     np.testing.assert_allclose(pot[active], pot_full[active], rtol=3e-4)
 
 
+@pytest.mark.parametrize("form", [FORM_KERNEL_H, FORM_PLUMMER])
+def test_tree_force_is_unit_free(form):
+    """cgs-sized inputs give the code-unit answer scaled: the single-precision far
+    field is summed in scaled units, so no float32 range limit is met."""
+    n = 6000
+    pos = r2_sphere(n, 11)
+    mass = np.full(n, 1.0 / n)
+    h = _h_from_neighbours(pos)
+    eps = float(np.percentile(h, 10))
+    acc, pot = tree_gravity(build_tree(pos, mass, h), pos, mass, h, G=1.0, form=form,
+                            eps_fixed=eps)
+    length, m_unit, g_cgs = 3.1e19, 2.0e38, 6.674e-8  # 10 pc, 1e5 solar masses
+    acc_c, pot_c = tree_gravity(build_tree(pos * length, mass * m_unit, h * length),
+                                pos * length, mass * m_unit, h * length, G=g_cgs, form=form,
+                                eps_fixed=eps * length)
+    assert np.all(np.isfinite(acc_c)) and np.all(np.isfinite(pot_c))
+    scale = g_cgs * m_unit / length**2
+    err = np.linalg.norm(acc_c / scale - acc, axis=1) / np.linalg.norm(acc, axis=1)
+    assert err.max() < 1e-5
+    np.testing.assert_allclose(pot_c / (scale * length), pot, rtol=1e-6)
+
+
 def test_direct_sum_conserves_momentum_and_is_newtonian_far_away():
     rng = np.random.default_rng(9)
     pos = rng.normal(size=(300, 3))
