@@ -31,7 +31,7 @@ class Particles:
 
 
 def lattice(kind: str, spacing: float, half_width: float) -> np.ndarray:
-    """Points of a cubic or hexagonal-close-packed lattice filling a cube, (M, 3) [cm].
+    """Points of a cubic, body-centred cubic or hcp lattice filling a cube, (M, 3) [cm].
 
     ``spacing`` is chosen so that each point occupies a volume ``spacing^3``.
     """
@@ -40,6 +40,13 @@ def lattice(kind: str, spacing: float, half_width: float) -> np.ndarray:
         ax = (np.arange(-n, n) + 0.5) * spacing
         x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
         return np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    if kind == "bcc":
+        a = spacing * 2.0 ** (1.0 / 3.0)  # two points per cube of side a
+        n = int(math.ceil(half_width / a)) + 1
+        ax = (np.arange(-n, n) + 0.5) * a
+        x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+        corners = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+        return np.vstack([corners, corners + 0.5 * a]) - 0.25 * a
     if kind == "hcp":
         # nearest-neighbour distance a with volume per point a^3 / sqrt(2) = spacing^3
         a = spacing * 2.0 ** (1.0 / 6.0)

@@ -84,8 +84,8 @@ class Sph:
     epsilon: Any = _f("h", "cm", '"h" (epsilon = h) or a fixed softening length in cm',
                       kind="epsilon")
     h_min: float = _f(1e14, "cm", "minimum smoothing length (0 for none)", min=0.0)
-    lattice: str = _f("hcp", "", "initial particle arrangement: hcp | cubic", kind=str,
-                      choices=("cubic", "hcp"))
+    lattice: str = _f("hcp", "", "initial particle arrangement: hcp | bcc | cubic", kind=str,
+                      choices=("cubic", "bcc", "hcp"))
     courant: float = _f(0.3, "", "Courant factor on the signal speed", min=0.0,
                         min_open=True, max=1.0)
     force_factor: float = _f(0.25, "", "force criterion factor in dt = f sqrt(h/|a|)",

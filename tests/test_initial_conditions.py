@@ -11,7 +11,7 @@ from cases.spec import load_case
 from cases.units import M_SUN
 
 
-@pytest.mark.parametrize("lattice", ["hcp", "cubic"])
+@pytest.mark.parametrize("lattice", ["hcp", "bcc", "cubic"])
 def test_particles_mass_m2_and_spin(lattice):
     spec = load_case("bb93", ["sph.n_particles=10000", f"sph.lattice={lattice}"])
     p = make_particles(spec)

@@ -20,17 +20,18 @@ def _solve(pos, mass, h0, h_fact, h_min=0.0, active=None):
     return h, rho, omega, zeta
 
 
-@pytest.mark.parametrize("kind", ["cubic", "hcp"])
-def test_uniform_lattice_density_and_omega(kind):
-    # rho within 1% of the continuum value; Omega on a perfect lattice deviates from
-    # 1 by lattice discreteness in drho/dh: measured -1.46% (cubic), +1.32% (hcp)
-    # at N_neigh = 50, so the bound on Omega is 2%.
+@pytest.mark.parametrize("kind, omega_bound", [("bcc", 0.01), ("cubic", 0.02), ("hcp", 0.02)])
+def test_uniform_lattice_density_and_omega(kind, omega_bound):
+    # rho within 1% of the continuum value.  On a perfect lattice Omega - 1 is
+    # (1/3) dln(rho)/dln(h) of the discrete kernel sum, which oscillates with h/spacing:
+    # at N_neigh = 50 it is +0.33% on bcc, -1.46% on cubic and +1.32% on hcp
+    # (Omega itself is checked against the finite-difference derivative below).
     pos = lattice(kind, 1.0, 8.0)
     mass = np.ones(pos.shape[0])
     h, rho, omega, _ = _solve(pos, mass, 1.1, h_factor(50))
     inner = np.max(np.abs(pos), axis=1) <= 3.0  # far from the lattice edge
     assert np.all(np.abs(rho[inner] - 1.0) < 0.01)
-    assert np.all(np.abs(omega[inner] - 1.0) < 0.02)
+    assert np.all(np.abs(omega[inner] - 1.0) < omega_bound)
 
 
 def test_omega_is_the_h_derivative_of_the_kernel_sum():
