@@ -103,17 +103,24 @@ def _count_within(xi, yi, zi, ri, x, y, z, reach):
 
 
 @njit(cache=True, inline="always")
-def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset):
-    """Write the columns counted by :func:`_count_within` to ``out[offset:]`` in order."""
+def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset, n_row, buf):
+    """Write the ``n_row`` columns counted by :func:`_count_within` to ``out[offset:]``.
+
+    Branch-free: every candidate is stored at the next free slot of ``buf``
+    (length >= candidates + 1) and the slot advances only for a neighbour, so
+    the ~80% of candidates that fail cost no mispredicted branch; the row is
+    then copied out.
+    """
     n = 0
     for c in range(x.shape[0]):
         rx = xi - x[c]
         ry = yi - y[c]
         rz = zi - z[c]
         lim = max(ri, reach[c])
-        if rx * rx + ry * ry + rz * rz < lim * lim:
-            out[offset + n] = idx[c]
-            n += 1
+        buf[n] = idx[c]
+        n += rx * rx + ry * ry + rz * rz < lim * lim
+    n = min(n, n_row)  # the same test as the count; never write past the row
+    out[offset:offset + n] = buf[:n]
     return n
 
 
@@ -169,8 +176,10 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
                                next_node, is_leaf, lo, hi, hmax, leaves)
         rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order,
                                        symmetric)
+        buf = np.empty(idx.shape[0] + 1, dtype=np.int64)
         for t in range(group_ptr[g], group_ptr[g + 1]):
             i = targets[t]
+            r = row_of[t]
             _fill_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i], rows[0], rows[1], rows[2],
-                         rows[3], idx, nbr, row_start[row_of[t]])
+                         rows[3], idx, nbr, row_start[r], row_count[r], buf)
     return row_start, row_count, nbr
