@@ -16,7 +16,7 @@ import numpy as np
 from cases.runfolder import Run
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, value_at
-from .fields import default_window
+from .fields import Window
 from .fragments import Fragments, fragments_in_snapshot
 from .report import rho_crit_crossing, snapshot_near
 
@@ -32,6 +32,11 @@ PEAK_WINDOW = (1.05, 1.18)
 #: A peak counts when rho_max then falls below this fraction of it (a 5% dip is far
 #: above the scatter of rho_max between outputs).
 PEAK_DROP = 0.95
+#: Fragment window of the barotropic bar (Fig. 9): |x|, |y| < R/8 on 256 cells (3.3 AU
+#: for R = 5e16 cm).  The bar is ~20 AU thick, so the default window's 13 AU cells
+#: smear its knots below the contrast; the tau = 1 count at 1.305 t_ff is 2 / 3 / 5 / 5
+#: with 13 / 6.5 / 3.3 / 2.2 AU cells, converged from 3.3 AU on (docs/reproduction.md).
+BAR_WINDOW = (0.125, 256)
 
 
 @dataclass
@@ -60,22 +65,30 @@ def _count(n: int | None) -> str:
 
 
 @lru_cache(maxsize=64)
-def _snapshot_fragments(path: str, mtime: float, radius: float) -> Fragments:
-    """The fragments of one snapshot on the default window (several claims ask for the
-    same snapshot: it is deposited once)."""
-    return fragments_in_snapshot(path, default_window(radius))
+def _snapshot_fragments(path: str, mtime: float, radius: float, fraction: float,
+                        cells: int) -> Fragments:
+    """The fragments of one snapshot on the window |x|, |y| < fraction R of ``cells``
+    cells (several claims ask for the same snapshot: it is deposited once)."""
+    hw = fraction * radius
+    return fragments_in_snapshot(path, Window((hw, hw, 0.5 * hw), (cells, cells, cells // 2)))
 
 
-def fragments_near(run: Run, t: float) -> Fragments | None:
-    """The fragments in the run's snapshot nearest ``t`` [t_ff], None without one."""
+def fragments_near(run: Run, t: float, window: tuple[float, int] = (0.25, 128)
+                   ) -> Fragments | None:
+    """The fragments in the run's snapshot nearest ``t`` [t_ff], None without one.
+
+    ``window`` is (half width / R, cells across; |z| is half as thick): the default is
+    the common window of ``compare.fields.default_window``.
+    """
     snap = snapshot_near(run, t)
     if snap is None:
         return None
-    return _snapshot_fragments(str(snap), snap.stat().st_mtime, run.spec.cloud.radius)
+    return _snapshot_fragments(str(snap), snap.stat().st_mtime, run.spec.cloud.radius,
+                               *window)
 
 
-def _fragments(run: Run, t: float) -> int | None:
-    found = fragments_near(run, t)
+def _fragments(run: Run, t: float, window: tuple[float, int] = (0.25, 128)) -> int | None:
+    found = fragments_near(run, t, window)
     return None if found is None else found.count
 
 
@@ -321,7 +334,7 @@ def bar_claims(runs: dict[str, Run]) -> list[Claim]:
                    "1.315 t_ff", f"{want} (+2)")
         key = f"bar-tau{tau}"
         if key in runs:
-            n = _fragments(runs[key], 1.315)
+            n = _fragments(runs[key], 1.315, BAR_WINDOW)
             cl.measured = "-" if n is None else f"{n - 2:d} (+2)"
             cl.verdict = _verdict(n is not None and n - 2 == want)
         c.append(cl)
