@@ -32,11 +32,13 @@ PEAK_WINDOW = (1.05, 1.18)
 #: A peak counts when rho_max then falls below this fraction of it (a 5% dip is far
 #: above the scatter of rho_max between outputs).
 PEAK_DROP = 0.95
-#: Fragment window of the barotropic bar (Fig. 9): |x|, |y| < R/8 on 256 cells (3.3 AU
-#: for R = 5e16 cm).  The bar is ~20 AU thick, so the default window's 13 AU cells
-#: smear its knots below the contrast; the tau = 1 count at 1.305 t_ff is 2 / 3 / 5 / 5
-#: with 13 / 6.5 / 3.3 / 2.2 AU cells, converged from 3.3 AU on (docs/reproduction.md).
-BAR_WINDOW = (0.125, 256)
+#: Window of the fragment counts: |x|, |y| < R/8, |z| < R/16 on 256 x 256 x 128 cells
+#: (3.3 AU for R = 5e16 cm, finer than the grid's finest cell and the fragments' h).  The
+#: bars are ~20 AU thick: on the 13 AU cells of compare's default window (R/4, 128) their
+#: knots fall below the contrast.  The tau = 1 bar at 1.305 t_ff gives 2 / 3 / 5 / 5
+#: fragments with 13 / 6.5 / 3.3 / 2.2 AU cells (converged from 3.3 AU on), the grid at
+#: 1.29 t_ff 3 / 8; every other count is the same on both (docs/reproduction.md).
+FRAGMENT_WINDOW = (0.125, 256)
 
 
 @dataclass
@@ -73,12 +75,11 @@ def _snapshot_fragments(path: str, mtime: float, radius: float, fraction: float,
     return fragments_in_snapshot(path, Window((hw, hw, 0.5 * hw), (cells, cells, cells // 2)))
 
 
-def fragments_near(run: Run, t: float, window: tuple[float, int] = (0.25, 128)
+def fragments_near(run: Run, t: float, window: tuple[float, int] = FRAGMENT_WINDOW
                    ) -> Fragments | None:
     """The fragments in the run's snapshot nearest ``t`` [t_ff], None without one.
 
-    ``window`` is (half width / R, cells across; |z| is half as thick): the default is
-    the common window of ``compare.fields.default_window``.
+    ``window`` is (half width / R, cells across; |z| is half as thick).
     """
     snap = snapshot_near(run, t)
     if snap is None:
@@ -87,7 +88,7 @@ def fragments_near(run: Run, t: float, window: tuple[float, int] = (0.25, 128)
                                *window)
 
 
-def _fragments(run: Run, t: float, window: tuple[float, int] = (0.25, 128)) -> int | None:
+def _fragments(run: Run, t: float, window: tuple[float, int] = FRAGMENT_WINDOW) -> int | None:
     found = fragments_near(run, t, window)
     return None if found is None else found.count
 
@@ -220,7 +221,8 @@ def grid_claims(runs: dict[str, Run]) -> list[Claim]:
     n129 = _fragments(g, 1.29)
     c[4].measured = f"{_count(n129)} at 1.29"
     c[4].verdict = _verdict(n129 is not None and n129 > 2)
-    c[4].note = "the paper's bar fragments appear after 1.29 t_ff in its grid run"
+    c[4].note = ("the paper counts six bar + two disc fragments in its grid run (8) "
+                 "without a time")
     return c
 
 
@@ -334,7 +336,7 @@ def bar_claims(runs: dict[str, Run]) -> list[Claim]:
                    "1.315 t_ff", f"{want} (+2)")
         key = f"bar-tau{tau}"
         if key in runs:
-            n = _fragments(runs[key], 1.315, BAR_WINDOW)
+            n = _fragments(runs[key], 1.315)
             cl.measured = "-" if n is None else f"{n - 2:d} (+2)"
             cl.verdict = _verdict(n is not None and n - 2 == want)
         c.append(cl)
