@@ -32,12 +32,14 @@ class RunDef:
 
 @dataclass(frozen=True)
 class Figure:
-    """One figure: its runs (by name) and the times its slice panels show [t_ff]."""
+    """One figure: its runs (by name), the times its slice panels show [t_ff] and the
+    half-width of those panels in cloud radii."""
 
     key: str
     title: str
     runs: tuple[str, ...]
     times: tuple[float, ...] = ()
+    half_width: float = 0.2
 
 
 FIGURES: dict[str, Figure] = {f.key: f for f in (
@@ -53,7 +55,7 @@ FIGURES: dict[str, Figure] = {f.key: f for f in (
     Figure("fig8", "SPH low N, fixed epsilon: x-y slices", ("sph-low-eps2e14", "sph-low-eps1e14"),
            (1.1, 1.15, 1.2, 1.24, 1.27, 1.29)),
     Figure("fig9", "Barotropic bar, tau = 1, 0.3, 0.1: x-y slices",
-           ("bar-tau1", "bar-tau0.3", "bar-tau0.1"), (1.27, 1.29, 1.3, 1.31, 1.315)),
+           ("bar-tau1", "bar-tau0.3", "bar-tau0.1"), (1.27, 1.29, 1.3, 1.31, 1.315), 0.12),
 )}
 
 

@@ -97,6 +97,7 @@ def draw(figures: list[str], defs: dict[str, RunDef], runs: dict[str, Run], out:
             plot_fig5(rr, png, title=title, labels=labels)
         else:
             plot_slices(rr, list(fig.times), png, labels=labels, title=title,
+                        half_width=fig.half_width * rr[0].spec.cloud.radius,
                         wrap=SLICE_COLUMNS if len(rr) == 1 else None)
         made[key] = str(png)
         print(f"reproduce: {key}: {png}", file=stream)
