@@ -332,7 +332,8 @@ def bar_claims(runs: dict[str, Run]) -> list[Claim]:
     """Fig. 9: the barotropic bar; fragments besides the binary at 1.315 t_ff."""
     c = []
     for tau, want in (("1", 5), ("0.3", 1), ("0.1", 0)):
-        cl = Claim("9", f"barotropic tau = {tau}: {want} fragments besides the binary by "
+        noun = "fragment" if want == 1 else "fragments"
+        cl = Claim("9", f"barotropic tau = {tau}: {want} {noun} besides the binary by "
                    "1.315 t_ff", f"{want} (+2)")
         key = f"bar-tau{tau}"
         if key in runs:
