@@ -16,7 +16,7 @@ import numpy as np
 from cases.runfolder import Run
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, value_at
-from .fields import Window
+from .fields import default_window
 from .fragments import Fragments, fragments_in_snapshot
 from .report import rho_crit_crossing, snapshot_near
 
@@ -33,7 +33,7 @@ PEAK_WINDOW = (1.05, 1.18)
 #: above the scatter of rho_max between outputs).
 PEAK_DROP = 0.95
 #: Window of the fragment counts: |x|, |y| < R/8, |z| < R/16 on 256 x 256 x 128 cells
-#: (3.3 AU for R = 5e16 cm, finer than the grid's finest cell and the fragments' h).  The
+#: (3.3 AU for R = 5e16 cm, finer than the grid's finest cell of 6.5 AU).  The
 #: bars are ~20 AU thick: on the 13 AU cells of compare's default window (R/4, 128) their
 #: knots fall below the contrast.  The tau = 1 bar at 1.305 t_ff gives 2 / 3 / 5 / 5
 #: fragments with 13 / 6.5 / 3.3 / 2.2 AU cells (converged from 3.3 AU on), the grid at
@@ -71,8 +71,7 @@ def _snapshot_fragments(path: str, mtime: float, radius: float, fraction: float,
                         cells: int) -> Fragments:
     """The fragments of one snapshot on the window |x|, |y| < fraction R of ``cells``
     cells (several claims ask for the same snapshot: it is deposited once)."""
-    hw = fraction * radius
-    return fragments_in_snapshot(path, Window((hw, hw, 0.5 * hw), (cells, cells, cells // 2)))
+    return fragments_in_snapshot(path, default_window(radius, cells, fraction))
 
 
 def fragments_near(run: Run, t: float, window: tuple[float, int] = FRAGMENT_WINDOW

@@ -40,9 +40,10 @@ class Window:
         return self.lower[axis] + (np.arange(self.cells[axis]) + 0.5) * self.dx
 
 
-def default_window(radius: float, cells: int = 128) -> Window:
-    """The central region: |x|, |y| < R/4, |z| < R/8 (the binary and the bar live there)."""
-    hw = 0.25 * radius
+def default_window(radius: float, cells: int = 128, fraction: float = 0.25) -> Window:
+    """The central region: |x|, |y| < fraction R, |z| half that (default R/4 and R/8: the
+    binary and the bar live there), ``cells`` across in x and y, cubic cells."""
+    hw = fraction * radius
     return Window((hw, hw, 0.5 * hw), (cells, cells, cells // 2))
 
 

@@ -107,7 +107,8 @@ def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset, n_row, buf):
     """Write the ``n_row`` columns counted by :func:`_count_within` to ``out[offset:]``.
 
     Branch-free: every candidate is stored at the next free slot of ``buf``
-    (length >= candidates + 1) and the slot advances only for a neighbour, so
+    (length >= candidates; the slot never passes the candidate's own index) and the
+    slot advances only for a neighbour, so
     the ~80% of candidates that fail cost no mispredicted branch; the row is
     then copied out.
     """
@@ -176,7 +177,7 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
                                next_node, is_leaf, lo, hi, hmax, leaves)
         rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order,
                                        symmetric)
-        buf = np.empty(idx.shape[0] + 1, dtype=np.int64)
+        buf = np.empty(idx.shape[0], dtype=np.int64)
         for t in range(group_ptr[g], group_ptr[g + 1]):
             i = targets[t]
             r = row_of[t]
