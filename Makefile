@@ -9,6 +9,7 @@ setup:
 	@bash tools/setup.sh
 
 test: setup
+	.venv/bin/ruff check .
 	$(PY) -m pytest
 
 test-slow: setup

@@ -7,7 +7,8 @@ A run folder holds
   resolved case, every key);
 - ``series.nc``: an xarray Dataset with dimension ``time`` and the variables of
   :data:`SERIES_VARIABLES` (cgs), attributes ``case``, ``solver``,
-  ``resolution`` (and ``rho_crit`` for SPH), written as netCDF via h5netcdf;
+  ``resolution`` (and the method's own, e.g. ``rho_crit`` for SPH, ``guard``), written
+  as netCDF via h5netcdf;
 - ``snapshots/``: HDF5 snapshots ``snapshot_NNNN.hdf5``;
 - ``run.log``: the log; ``status.json``: state (running | complete | failed |
   interrupted), the time reached and the last message.
@@ -33,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import UserError
 from .spec import CaseSpec, SpecError, spec_from_dict
 
 #: Required series variables and their units.
@@ -48,14 +50,16 @@ SERIES_VARIABLES: dict[str, str] = {
     "l_z": "g cm^2/s",
     "wall_s": "s",
 }
+#: Series variables the run loop adds to every new run, with their units (older run
+#: folders may lack them).
+LOOP_VARIABLES: dict[str, str] = {"guard_ratio": "1"}
 REQUIRED_ATTRS = ("case", "solver", "resolution")
-SOLVERS = ("sph", "grid")
 STATES = ("running", "complete", "failed", "interrupted")
 #: Wall-clock seconds between rewrites of series.nc during a run.
 FLUSH_INTERVAL_S = 10.0
 
 
-class RunFolderError(RuntimeError):
+class RunFolderError(UserError, RuntimeError):
     """A run folder that is missing, malformed or inconsistent; one-line message."""
 
 
@@ -218,8 +222,8 @@ class RunWriter:
     def __init__(self, path: str | Path, spec: CaseSpec, solver: str, resolution: str,
                  attrs: dict[str, Any] | None = None, command: list[str] | None = None,
                  force: bool = False):
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}")
+        if not solver.isidentifier():
+            raise ValueError(f"solver {solver!r} is not a method's name")
         self.path = Path(path)
         if folder_holds_run(self.path) and not force:
             raise RunFolderError(
@@ -347,7 +351,8 @@ class RunWriter:
         data = {k: ("time", np.array([r.get(k, np.nan) for r in self.rows])) for k in keys}
         ds = xr.Dataset(data)
         for k in keys:
-            ds[k].attrs["units"] = SERIES_VARIABLES.get(k, self.attrs.get(f"units_{k}", ""))
+            ds[k].attrs["units"] = SERIES_VARIABLES.get(
+                k, LOOP_VARIABLES.get(k, self.attrs.get(f"units_{k}", "")))
         ds.attrs.update({"case": self.spec.name, "solver": self.solver,
                          "resolution": self.resolution, "t_ff_quoted": self.spec.time.t_ff_quoted})
         for k, v in self.attrs.items():
@@ -393,7 +398,7 @@ class Run:
 
     @property
     def solver(self) -> str:
-        """'sph' or 'grid'."""
+        """The method's registry name ('sph', 'grid', ...)."""
         return self.meta["solver"]
 
     @property
@@ -441,8 +446,9 @@ def validate_run(path: str | Path) -> list[str]:
                   "versions"):
             if k not in run:
                 problems.append(f"run.toml [run] lacks '{k}'")
-        if run.get("solver") not in SOLVERS:
-            problems.append(f"run.toml solver {run.get('solver')!r} is not one of {SOLVERS}")
+        name = run.get("solver")
+        if "solver" in run and not (isinstance(name, str) and name.isidentifier()):
+            problems.append(f"run.toml solver {name!r} is not a method's name")
         try:
             spec_from_dict(meta.get("spec", {}), source="run.toml [spec]")
         except SpecError as exc:
@@ -460,8 +466,6 @@ def validate_run(path: str | Path) -> list[str]:
                 for a in REQUIRED_ATTRS:
                     if a not in ds.attrs:
                         problems.append(f"series.nc lacks attribute '{a}'")
-                if ds.attrs.get("solver") == "sph" and "rho_crit" not in ds.attrs:
-                    problems.append("series.nc of an SPH run lacks attribute 'rho_crit'")
                 t = ds["t"].values if "t" in ds else np.array([])
                 if t.size > 1 and np.any(np.diff(t) <= 0):
                     problems.append("series.nc times do not increase")

@@ -18,10 +18,12 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from .errors import UserError
+
 DATA_DIR = Path(__file__).parent / "data"
 
 
-class SpecError(ValueError):
+class SpecError(UserError, ValueError):
     """A user mistake in a case file or an override; the message is one line."""
 
 

@@ -54,12 +54,6 @@ def crossing_time(ds, var: str, threshold: float) -> float | None:
     return float(t[k - 1] + f * (t[k] - t[k - 1]))
 
 
-def crossing_times(ds, var: str = "rho_max",
-                   thresholds: tuple[float, ...] = THRESHOLDS) -> dict[float, float | None]:
-    """First crossing time of each threshold."""
-    return {th: crossing_time(ds, var, th) for th in thresholds}
-
-
 def time_lag(ds, ref, var: str = "rho_max",
              thresholds: tuple[float, ...] = THRESHOLDS) -> float | None:
     """Mean lag [t_ff] of ``ds`` behind ``ref`` over the thresholds both cross."""

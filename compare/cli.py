@@ -13,15 +13,14 @@ import math
 import sys
 from pathlib import Path
 
+from cases import registry
 from cases.derived import derive, plan
-from cases.runfolder import RunFolderError
-from cases.spec import SpecError, all_keys, builtin_cases, key_doc, load_case
+from cases.errors import UserError
+from cases.spec import all_keys, builtin_cases, key_doc, load_case
 
 EXIT_USER = 2
-
-
-class UserError(Exception):
-    """A mistake on the command line; printed as one line, exit status 2."""
+#: ``--solver`` value that runs every registered method ('both' is its older name).
+ALL_SOLVERS = ("all", "both")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -66,6 +65,20 @@ def _float_list(text: str) -> tuple[float, ...]:
     return vals
 
 
+def _solver_list(text: str) -> tuple[str, ...]:
+    if text in ALL_SOLVERS:
+        return tuple(registry.names())
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("name at least one solver")
+    for n in names:
+        if registry.find(n) is None:
+            raise argparse.ArgumentTypeError(
+                f"no solver called {n!r} is installed (available: "
+                f"{', '.join(registry.names())}, or 'all')")
+    return names
+
+
 def _int_list(text: str) -> tuple[int, ...]:
     vals = []
     for x in text.split(","):
@@ -99,29 +112,37 @@ def build_parser() -> argparse.ArgumentParser:
                    help="target density [g/cm^3]")
     s.add_argument("--json", action="store_true", help="print one JSON object")
 
-    s = sub.add_parser("run", help="run a case with one or both solvers")
+    entries = registry.solvers()
+    s = sub.add_parser("run", help="run a case with one or more methods")
     _add_case(s)
-    s.add_argument("--solver", choices=("sph", "grid", "both"), required=True)
+    s.add_argument("--solver", type=_solver_list, required=True, metavar="NAME[,NAME...]",
+                   help=f"the method(s): {', '.join(e.name for e in entries)}, or 'all' "
+                        "(also 'both') for every installed one")
     s.add_argument("--out", type=Path, default=None,
-                   help="run folder (default runs/CASE-SOLVER); with --solver both, "
-                        "the runs go to OUT/sph and OUT/grid")
+                   help="run folder (default runs/CASE-SOLVER); with several methods, "
+                        "the runs go to OUT/NAME")
     s.add_argument("--until", type=_positive_float, default=None, metavar="T",
                    help="end time in t_ff (default: the case's time.t_end)")
     s.add_argument("--force", action="store_true", help="overwrite a folder that holds a run")
-    s.add_argument("--petsc-options", default=None, metavar="OPTS",
-                   help='PETSc options for the grid Poisson solver, e.g. "-grav_ksp_monitor"')
+    for opt in {o.flag: o for e in entries for o in e.options}.values():
+        s.add_argument(opt.flag, dest=opt.name, default=None, metavar=opt.metavar, help=opt.help)
     s.add_argument("--resume", action="store_true",
                    help="continue the run in the folder from its newest valid checkpoint")
-    s.add_argument("--stop-at-rho-crit", action="store_true",
-                   help="SPH: end the run when rho_max first passes rho_crit (eq. 7)")
+    s.add_argument("--stop-at-guard", "--stop-at-rho-crit", dest="stop_at_guard",
+                   action="store_true",
+                   help="end the run when its resolution guard first breaks (SPH: rho_max "
+                        "passes rho_crit, eq. 7; grid: J > eta_p without heating)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
 
+    from bench import BENCHMARKS
+
     s = sub.add_parser("bench", help="benchmarks (numbers, JSON with --json)")
-    s.add_argument("what", choices=("gravity", "sph", "grid", "poisson", "run"))
+    s.add_argument("what", choices=(*BENCHMARKS, "run"))
     s.add_argument("case", nargs="?", metavar="CASE", help="bench run: the case")
     s.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="bench run: override a case key")
-    s.add_argument("--solver", choices=("sph", "grid"), default=None, help="bench run: solver")
+    s.add_argument("--solver", choices=[e.name for e in entries], default=None,
+                   help="bench run: the method")
     s.add_argument("--until", type=_positive_float, default=None, metavar="T",
                    help="bench run: end time in t_ff")
     s.add_argument("--n", type=_positive_int, default=None, help="particles (gravity, sph)")
@@ -132,8 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("compare", help="line up any number of run folders")
     s.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
     s.add_argument("--reference", type=Path, default=None, metavar="RUN_DIR",
-                   help="the run the others are measured against (default: the first grid "
-                        "run, else the first run)")
+                   help="the run the others are measured against (default: the first run of "
+                        "the method preferred as reference, the grid)")
     s.add_argument("--out", type=Path, default=Path("comparison"),
                    help="folder for comparison.nc and the figures (default ./comparison)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -150,10 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("converge", help="a convergence study of both methods")
     _add_case(s)
-    s.add_argument("--sph-n", type=_int_list, default=(), metavar="N,N,...",
-                   help="SPH particle numbers, e.g. 1e4,2e4,4e4")
-    s.add_argument("--grid-levels", type=_int_list, default=(), metavar="L,L,...",
-                   help="numbers of nested grid levels, e.g. 0,1,2")
+    for e in entries:
+        s.add_argument(f"--{e.name}-{e.axis.flag}", dest=f"axis_{e.name}", type=_int_list,
+                       default=(), metavar="V,V,...", help=f"{e.axis.help} ({e.axis.key})")
     s.add_argument("--until", type=_positive_float, default=None, metavar="T",
                    help="end time in t_ff (default: the case's time.t_end)")
     s.add_argument("--workers", type=_positive_int, default=1, metavar="K",
@@ -266,62 +286,44 @@ def cmd_plan(args) -> int:
     return 0
 
 
-def _solver_module(name: str):
-    try:
-        if name == "sph":
-            import sph as mod
-        else:
-            import grid as mod
-    except ImportError as exc:
-        raise UserError(
-            f"the {name} solver is not available in this installation ({exc})") from None
-    if not hasattr(mod, "build_solver"):
-        raise UserError(f"the {name} solver is not available in this installation")
-    return mod
-
-
 def cmd_run(args) -> int:
-    from .runner import check_fits, run_case
+    from runner.session import check_fits, run_case
 
     spec = load_case(args.case, args.overrides)
-    solvers = ("sph", "grid") if args.solver == "both" else (args.solver,)
-    for s in solvers:
-        check_fits(spec, s)
-    mods = {s: _solver_module(s) for s in solvers}
-    base = args.out if args.out is not None else Path("runs") / f"{spec.name}-{args.solver}"
+    entries = [registry.get(n) for n in args.solver]
+    for e in entries:
+        check_fits(spec, e)
+    several = len(entries) > 1
+    tag = "both" if several and set(args.solver) == set(registry.names()) \
+        else "-".join(args.solver)
+    base = args.out if args.out is not None else Path("runs") / f"{spec.name}-{tag}"
     if args.resume and args.force:
         raise UserError("--resume and --force exclude each other")
     status = 0
-    for s in solvers:
-        out = base / s if args.solver == "both" else base
-        code = run_case(mods[s], spec, s, out, until=args.until, force=args.force,
-                        quiet=args.quiet, petsc_options=args.petsc_options,
-                        resume=args.resume, stop_at_rho_crit=args.stop_at_rho_crit)
-        if code >= 128:  # interrupted: do not start the next solver
+    for e in entries:
+        out = base / e.name if several else base
+        options = {o.name: getattr(args, o.name, None) for o in e.options}
+        code = run_case(e, spec, out, until=args.until, force=args.force, quiet=args.quiet,
+                        options=options, resume=args.resume, stop_at_guard=args.stop_at_guard)
+        if code >= 128:  # interrupted: do not start the next method
             return code
         status = max(status, code)
     return status
 
 
 def cmd_bench(args) -> int:
-    if args.what == "gravity":
-        from sph.bench_gravity import bench_gravity
-        result = bench_gravity(args.n)
-    elif args.what == "sph":
-        from sph.bench_step import bench_step
-        result = bench_step(args.n)
-    elif args.what == "grid":
-        from grid.bench_hydro import bench_grid
-        result = bench_grid(args.cells)
-    elif args.what == "poisson":
-        from grid.bench_poisson import bench_poisson
-        result = bench_poisson(args.cells)
-    else:
-        from .bench_run import bench_run
+    from bench import BENCHMARKS, run_benchmark
+
+    if args.what == "run":
+        from bench.run import bench_run
+
         if args.case is None or args.solver is None:
             raise UserError("bench run needs CASE and --solver")
         spec = load_case(args.case, args.overrides)
-        result = bench_run(_solver_module(args.solver), spec, args.solver, args.until)
+        result = bench_run(registry.get(args.solver), spec, args.until)
+    else:
+        size_opt = BENCHMARKS[args.what][2]
+        result = run_benchmark(args.what, getattr(args, size_opt) if size_opt else None)
     if args.json:
         print(json.dumps(result, indent=1, default=float))
     else:
@@ -369,15 +371,18 @@ def cmd_compare(args) -> int:
 def cmd_converge(args) -> int:
     from .converge import converge
 
-    if not args.sph_n and not args.grid_levels:
-        raise UserError("converge: give --sph-n and/or --grid-levels")
+    resolutions = {e.name: list(getattr(args, f"axis_{e.name}"))
+                   for e in registry.solvers() if getattr(args, f"axis_{e.name}")}
+    if not resolutions:
+        flags = " and/or ".join(f"--{e.name}-{e.axis.flag}" for e in registry.solvers())
+        raise UserError(f"converge: give {flags}")
     spec = load_case(args.case, args.overrides)
-    for n in args.sph_n:
-        spec.replace(**{"sph.n_particles": n})
+    for name, values in resolutions.items():
+        for v in values:
+            spec.replace(**{registry.get(name).axis.key: v})
     until = args.until if args.until is not None else spec.time.t_end
     out = args.out if args.out is not None else Path("runs") / f"converge-{spec.name}"
-    return converge(args.case, args.overrides, list(args.sph_n), list(args.grid_levels), until,
-                    args.workers, out)
+    return converge(args.case, args.overrides, resolutions, until, args.workers, out)
 
 
 def cmd_reproduce(args) -> int:
@@ -394,7 +399,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_scene(args) -> int:
-    from sph.scene_fig1 import fig1
+    from .scene_fig1 import fig1
 
     result = fig1(args.out)
     for k, v in result.items():
@@ -412,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UserError, SpecError, RunFolderError) as exc:
+    except UserError as exc:
         print(f"sphgrid: error: {exc}", file=sys.stderr)
         return EXIT_USER
     except KeyboardInterrupt:

@@ -1,162 +1,38 @@
-"""Convergence studies: every resolution of both methods, the convergence table and the
-speed-against-accuracy chart.
+"""Convergence studies: every resolution of every method asked for, the convergence table
+and the speed-against-accuracy chart.
 
-A study folder holds one run folder per resolution (``sph-N10000``,
-``grid-L2``, ...), ``convergence.nc`` (the table), ``convergence.txt`` and
-``speed_accuracy.png``.  Runs that are complete are skipped and interrupted
-ones resume from their checkpoints, so an interrupted study continues where it
-stopped.
+A study folder holds one run folder per resolution (``sph-N10000``, ``grid-L2``, ...:
+the method's name and its resolution axis), ``convergence.nc`` (the table),
+``convergence.txt`` and ``speed_accuracy.png``.  The runs themselves go through
+:mod:`runner.study`: complete ones are skipped and interrupted ones resume from their
+checkpoints, so an interrupted study continues where it stopped.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
+from cases import registry
 from cases.runfolder import Run, read_run
 from cases.spec import CaseSpec, load_case
+from runner.study import plan_jobs, run_study
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, time_lag
+from .guard import guard_broken_at
 
-#: prctl(2) option: the signal a process gets when its parent dies.
-PR_SET_PDEATHSIG = 1
 #: The event whose timing the Jeans check refers to: rho_max first reaching this [g/cm^3].
 EVENT_DENSITY = 1e-14
 
 
-@dataclass(frozen=True)
-class Job:
-    """One run of a study: solver, override list and folder; ``case`` when the job's
-    case is not the study's."""
-
-    solver: str
-    label: str
-    overrides: tuple[str, ...]
-    folder: Path
-    case: str | None = None
-
-
-def plan_jobs(spec_overrides: list[str], sph_n: list[int], grid_levels: list[int],
-              out: Path) -> list[Job]:
-    """The jobs of a study (SPH by particle number, grid by number of subgrids)."""
-    jobs = []
-    for n in sph_n:
-        jobs.append(Job("sph", f"N={n}", (*spec_overrides, f"sph.n_particles={n}"),
-                        out / f"sph-N{n}"))
-    for lev in grid_levels:
-        jobs.append(Job("grid", f"levels={lev}", (*spec_overrides, f"grid.levels={lev}"),
-                        out / f"grid-L{lev}"))
-    return jobs
-
-
-def job_done(job: Job, until: float | None) -> bool:
-    """True when the job's folder holds a complete run that reached ``until`` [t_ff]
-    (``None``: the end time of its spec) or ended at a stopping condition."""
-    status = job.folder / "status.json"
-    if not status.exists():
-        return False
-    st = json.loads(status.read_text())
-    if st.get("state") != "complete":
-        return False
-    if str(st.get("message", "")).startswith("stopped"):
-        return True
-    if until is None:
-        until = load_case(job.case, list(job.overrides)).time.t_end if job.case else math.inf
-    return st.get("t_tff", 0.0) >= until - 1e-9
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to send this worker SIGTERM when the study process dies, so that an
-    orphaned run checkpoints and stops instead of running on unseen (no-op elsewhere)."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-    import signal
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
-
-
-def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[str, int]:
-    """Worker: run (or resume) one job quietly, its output going to the run's log."""
-    parent = os.getppid()
-    _die_with_parent()
-    import numba
-
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    from .cli import _solver_module
-    from .runner import run_case
-
-    spec = load_case(job.case or case, list(job.overrides))
-    job.folder.mkdir(parents=True, exist_ok=True)
-    with open(job.folder / "stdout.log", "a") as fh:
-        code = run_case(_solver_module(job.solver), spec, job.solver, job.folder, until=until,
-                        resume=True, stream=fh)
-    if os.getppid() != parent:  # orphaned: nobody will collect the result or send more work
-        os._exit(code)
-    return job.label, code
-
-
-def run_study(case: str, jobs: list[Job], until: float | None, workers: int,
-              stream=sys.stdout, tag: str = "converge") -> dict[str, int]:
-    """Run every job that is not complete, ``workers`` at a time; exit status per job.
-
-    ``until`` [t_ff] applies to every job; ``None`` runs each to its spec's end."""
-    todo = [j for j in jobs if not job_done(j, until)]
-    for j in jobs:
-        if j not in todo:
-            print(f"{tag}: {j.solver} {j.label}: complete, skipped", file=stream)
-    threads = max(1, (os.cpu_count() or 1) // max(workers, 1))
-    results = {}
-    if not todo:
-        return results
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(_run_job, case, j, until, threads): j for j in todo}
-        for j in todo:
-            print(f"{tag}: {j.solver} {j.label}: queued -> {j.folder}", file=stream)
-        for fut in as_completed(futures):
-            j = futures[fut]
-            try:
-                label, code = fut.result()
-            except Exception as exc:  # a worker that died is reported, the study goes on
-                label, code = j.label, 1
-                print(f"{tag}: {j.solver} {j.label}: failed ({exc})", file=stream)
-            results[f"{j.solver} {label}"] = code
-            print(f"{tag}: {j.solver} {label}: finished with status {code}", file=stream,
-                  flush=True)
-    return results
-
-
 def _resolution_value(run: Run) -> float:
-    return float(run.spec.sph.n_particles if run.solver == "sph" else run.spec.grid.levels)
-
-
-def jeans_broken_at(run: Run) -> float | None:
-    """First time [t_ff] the run breaks the Jeans criterion, None if it never does.
-
-    SPH: rho_max passes rho_crit (eq. 7).  Grid: the largest Jeans number without
-    heating (series variables ``jeans_max*``) exceeds ``grid.heating_eta``.
-    """
-    ds = run.series
-    if run.solver == "sph":
-        return crossing_time(ds, "rho_max", float(ds.attrs["rho_crit"]))
-    names = [v for v in ds.data_vars if v.startswith("jeans_max")]
-    if not names:
-        return None
-    j = np.max(np.vstack([ds[v].values for v in names]), axis=0)
-    above = np.nonzero(j > run.spec.grid.heating_eta)[0]
-    return float(ds["t_tff"].values[above[0]]) if above.size else None
+    """The run's value on its method's resolution axis (NaN for an unknown method)."""
+    entry = registry.find(run.solver)
+    return entry.resolution_value(run.spec) if entry is not None else math.nan
 
 
 @dataclass
@@ -186,6 +62,15 @@ class StudyRow:
         return self.t_jeans_broken <= end + 1e-9
 
 
+def _other_method(name: str, finest: dict[str, Run]) -> Run | None:
+    """The finest run of the first other method (registry order) that the study ran."""
+    for e in registry.solvers():
+        if e.name != name and e.name in finest:
+            return finest[e.name]
+    others = [k for k in finest if k != name]
+    return finest[others[0]] if others else None
+
+
 def study_table(runs: list[Run]) -> list[StudyRow]:
     """Errors of every run against the finest run of its method and the other's finest."""
     finest: dict[str, Run] = {}
@@ -195,7 +80,7 @@ def study_table(runs: list[Run]) -> list[StudyRow]:
     rows = []
     for r in runs:
         own = finest[r.solver]
-        other = finest.get("grid" if r.solver == "sph" else "sph")
+        other = _other_method(r.solver, finest)
         st = r.status
         ds = r.series
         rows.append(StudyRow(
@@ -209,7 +94,7 @@ def study_table(runs: list[Run]) -> list[StudyRow]:
             rms_other=rms_log_difference(ds, other.series, "rho_cen", QUASI_STATIC_WINDOW)
             if other is not None else None,
             t_event=crossing_time(ds, "rho_max", EVENT_DENSITY),
-            t_jeans_broken=jeans_broken_at(r)))
+            t_jeans_broken=guard_broken_at(r)))
     return sorted(rows, key=lambda x: (x.solver, x.resolution))
 
 
@@ -271,16 +156,21 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
                 ("rms_other", "RMS log rho_cen vs other method's finest [dex]"),
                 ("lag_other", "|lag| vs other method's finest [t_ff]")]
     fig, axes = plt.subplots(2, 2, figsize=(9, 7))
-    style = {"sph": dict(color="C0", marker="o"), "grid": dict(color="k", marker="s")}
+    methods, cycle = {}, 0
+    for name in dict.fromkeys(r.solver for r in rows):
+        entry = registry.find(name)
+        colour = entry.style.get("color") if entry is not None else None
+        if colour is None:  # methods without a colour of their own take the cycle's next
+            colour, cycle = f"C{cycle}", cycle + 1
+        methods[name] = dict(color=colour, marker=entry.marker if entry is not None else "o")
     for ax, (key, label) in zip(axes.ravel(), measures):
-        for solver in ("sph", "grid"):
+        for solver, st in methods.items():
             pts = [r for r in rows if r.solver == solver and getattr(r, key) is not None
                    and (r.cpu_s or r.wall_s)]
             if not pts:
                 continue
             x = np.array([r.cpu_s or r.wall_s for r in pts])
             y = np.array([abs(getattr(r, key)) for r in pts])
-            st = style[solver]
             ax.plot(x, y, "-", color=st["color"], lw=1, label=solver)
             for r, xi, yi in zip(pts, x, y):
                 ax.plot([xi], [yi], st["marker"], color=st["color"], ms=7,
@@ -301,16 +191,17 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
     return out
 
 
-def converge(case: str, overrides: list[str], sph_n: list[int], grid_levels: list[int],
+def converge(case: str, overrides: list[str], resolutions: dict[str, list[int]],
              until: float, workers: int, out: Path, stream=sys.stdout) -> int:
-    """The whole study: run, tabulate, chart.  Returns 0 if every run completed."""
+    """The whole study: run, tabulate, chart.  ``resolutions`` maps a method's name to
+    the values of its resolution axis.  Returns 0 if every run completed."""
     spec: CaseSpec = load_case(case, overrides)  # validates before anything starts
-    for n in sph_n:
-        spec.replace(**{"sph.n_particles": n})
-    for lev in grid_levels:
-        spec.replace(**{"grid.levels": lev})
+    for name, values in resolutions.items():
+        key = registry.get(name).axis.key
+        for v in values:
+            spec.replace(**{key: v})
     out.mkdir(parents=True, exist_ok=True)
-    jobs = plan_jobs(overrides, sph_n, grid_levels, out)
+    jobs = plan_jobs(overrides, resolutions, out)
     results = run_study(case, jobs, until, workers, stream)
     runs = [read_run(j.folder) for j in jobs if (j.folder / "series.nc").exists()]
     if not runs:

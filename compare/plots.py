@@ -11,26 +11,32 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cases.derived import jeans_number  # noqa: E402
+from cases import registry  # noqa: E402
 from cases.runfolder import Run  # noqa: E402
+from cases.window import Window  # noqa: E402
 
-from .align import crossing_time  # noqa: E402
-from .fields import Window, read_levels, read_particles, sample_levels, snapshot_kind  # noqa: E402
-from .fragment_kernels import deposit_sph  # noqa: E402
+from .fields import snapshot_format  # noqa: E402
+from .guard import guard_broken_at, guard_label  # noqa: E402
 from .report import run_label, snapshot_near  # noqa: E402
 
 #: Spacing of the density contours of the slice panels [dex].
 CONTOUR_STEP_DEX = 0.25
 
-SOLVER_STYLE = {"grid": dict(color="k", lw=2.0), "sph": dict(lw=1.3)}
+
+
+def run_style(run: Run) -> dict:
+    """The line style of a run's method (registry entry; a plain line otherwise)."""
+    entry = registry.find(run.solver)
+    return dict(entry.style) if entry is not None else {"lw": 1.3}
 
 
 def plot_fig5(runs: list[Run], out: Path, title: str | None = None,
               labels: list[str] | None = None) -> Path:
     """log rho_max and log rho_cen against t/t_ff for every run (paper Fig. 5 layout).
 
-    Each SPH run's rho_crit is a horizontal dotted line in its colour with a filled
-    dot where rho_max first passes it.  ``labels`` replace the runs' own labels.
+    A run with a critical density (SPH's rho_crit) draws it as a dotted line in its
+    colour; every run with a resolution guard has a filled dot on its rho_max curve
+    where the guard first breaks.  ``labels`` replace the runs' own labels.
     Writes ``out`` (PNG) and returns it.
     """
     fig, axes = plt.subplots(2, 1, figsize=(6.5, 8), sharex=True)
@@ -38,20 +44,21 @@ def plot_fig5(runs: list[Run], out: Path, title: str | None = None,
     ci = 0
     for i, run in enumerate(runs):
         ds = run.series
-        style = dict(SOLVER_STYLE[run.solver])
-        if run.solver == "sph":
+        style = run_style(run)
+        if "color" not in style:  # methods without a colour: one colour per run
             style["color"] = colours[ci % len(colours)]
             ci += 1
         label = labels[i] if labels else run_label(run)
         t = ds["t_tff"].values
         axes[0].plot(t, np.log10(ds["rho_max"].values), label=label, **style)
         axes[1].plot(t, np.log10(ds["rho_cen"].values), label=label, **style)
-        if run.solver == "sph":
-            rc = float(ds.attrs["rho_crit"])
-            axes[0].axhline(np.log10(rc), color=style["color"], ls=":", lw=1)
-            tc = crossing_time(ds, "rho_max", rc)
-            if tc is not None:
-                axes[0].plot([tc], [np.log10(rc)], "o", color=style["color"], ms=6)
+        if "rho_crit" in ds.attrs:
+            axes[0].axhline(np.log10(float(ds.attrs["rho_crit"])), color=style["color"],
+                            ls=":", lw=1)
+        tg = guard_broken_at(run)
+        if tg is not None:  # the resolution guard breaks: a dot on the rho_max curve
+            axes[0].plot([tg], [np.interp(tg, t, np.log10(ds["rho_max"].values))], "o",
+                         color=style["color"], ms=6, mec="w" if style["color"] == "k" else None)
     axes[0].set_ylabel(r"log $\rho_{\max}$ [g cm$^{-3}$]")
     axes[1].set_ylabel(r"log $\rho_{\rm cen}$ [g cm$^{-3}$]")
     axes[1].set_xlabel(r"$t / t_{\rm ff}$")
@@ -70,34 +77,18 @@ def plot_fig5(runs: list[Run], out: Path, title: str | None = None,
 def slice_fields(path: Path, run: Run, half_width: float, cells: int = 128):
     """Density, velocity and the 'heavy' mask on the z = 0 plane of a snapshot.
 
-    Returns (x [cm], y [cm], rho (n, n), vx, vy, heavy (n, n) bool): heavy is
-    rho > rho_crit for SPH and J > heating_eta without heating for the grid.
+    Returns (x [cm], y [cm], rho (n, n), vx, vy, heavy (n, n) bool): heavy is where the
+    method's resolution guard is broken (SPH: rho > rho_crit; grid: J > heating_eta
+    without heating).  The plane sits a millionth of a cell above z = 0, so that a mesh
+    whose cell faces lie on z = 0 is sampled on one side.
     """
-    w = Window((half_width, half_width, 0.5 * 2 * half_width / cells), (cells, cells, 1))
-    x = w.centres(0)
-    y = w.centres(1)
-    if snapshot_kind(path) == "sph":
-        p = read_particles(path)
-        cells = np.array(w.cells, dtype=np.int64)
-        rho = deposit_sph(p["pos"], p["mass"], p["h"], w.lower, w.dx, cells, 0.5 * w.dx)[:, :, 0]
-        # kernel-weighted velocity: sum m v W / sum m W
-        with np.errstate(invalid="ignore", divide="ignore"):
-            vx, vy = (deposit_sph(p["pos"], p["mass"] * p["vel"][:, a], p["h"], w.lower, w.dx,
-                                  cells, 0.5 * w.dx)[:, :, 0] / rho for a in (0, 1))
-        heavy = rho > float(run.series.attrs["rho_crit"])
-    else:
-        levels = read_levels(path)
-        cs = run.spec.eos.cs
-        for lev in levels:
-            lev["J"] = jeans_number(lev["dx"], lev["rho"], cs)
-        xx, yy = np.meshgrid(x, y, indexing="ij")
-        z0 = 1e-6 * levels[-1]["dx"]
-        pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z0)])
-        rho = sample_levels(levels, pts, "rho").reshape(cells, cells)
-        vx = sample_levels(levels, pts, "vx").reshape(cells, cells)
-        vy = sample_levels(levels, pts, "vy").reshape(cells, cells)
-        heavy = sample_levels(levels, pts, "J").reshape(cells, cells) > run.spec.grid.heating_eta
-    return x, y, rho, vx, vy, heavy
+    dx = 2 * half_width / cells
+    w = Window((half_width, half_width, 0.5 * dx), (cells, cells, 1), (0.0, 0.0, 1e-6 * dx))
+    fmt = snapshot_format(path, run.solver)
+    f = fmt.sample(path, w, ("rho", "vx", "vy"), smoothing=0.5 * w.dx)
+    heavy = fmt.guard(path, w, run.series.attrs, run.spec, smoothing=0.5 * w.dx) > 1.0
+    return (w.centres(0), w.centres(1), f["rho"][:, :, 0], f["vx"][:, :, 0], f["vy"][:, :, 0],
+            heavy[:, :, 0])
 
 
 def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: float | None = None,
@@ -153,9 +144,9 @@ def plot_slices(runs: list[Run], times: list[float], out: Path, half_width: floa
         if np.any(np.nan_to_num(speed) > 0):
             ax.quiver(x[::s] / au, y[::s] / au, vx[::s, ::s].T, vy[::s, ::s].T, scale=None,
                       width=0.004, color="0.4")
+    guards = ", ".join(dict.fromkeys(f"{g} > 1" for g in map(guard_label, runs) if g))
     fig.text(0.5, 0.005, f"x, y [AU]; contours every {CONTOUR_STEP_DEX} dex in density; red: "
-             "rho > rho_crit (SPH) or J > heating_eta without heating (grid)",
-             ha="center", fontsize=7)
+             f"the resolution guard is broken ({guards or 'none'})", ha="center", fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.06, 1, 1))

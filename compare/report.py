@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import registry
 from cases.runfolder import Run, read_run
 
 from .align import (
@@ -22,6 +23,7 @@ from .align import (
 )
 from .fields import default_window, snapshot_time
 from .fragments import fragments_in_snapshot
+from .guard import guard_broken_at, guard_label
 
 #: Default times [t_ff] at which fragments are counted (where a snapshot is at hand).
 FRAGMENT_TIMES = (1.2, 1.25, 1.3)
@@ -47,6 +49,8 @@ class RunSummary:
     rms_log_rho_cen: float | None = None
     fragments: dict[float, int | None] = field(default_factory=dict)
     wall_s: float | None = None
+    guard: str = ""
+    t_guard: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-able dict (float keys as strings)."""
@@ -58,7 +62,17 @@ class RunSummary:
                 "rho_crit": self.rho_crit, "t_rho_crit": self.t_rho_crit,
                 "mass_fraction_above_rho_crit": self.mass_fraction_above_rho_crit,
                 "lag": self.lag, "rms_log_rho_cen": self.rms_log_rho_cen,
-                "fragments": keyed(self.fragments), "wall_s": self.wall_s}
+                "fragments": keyed(self.fragments), "wall_s": self.wall_s,
+                "guard": self.guard, "t_guard": self.t_guard}
+
+
+def default_reference(runs: list[Run]) -> Run:
+    """The first run of the method preferred as a reference (registry ``reference_rank``;
+    methods the registry does not know rank last)."""
+    def rank(r: Run) -> int:
+        e = registry.find(r.solver)
+        return e.reference_rank if e is not None else 1 << 30
+    return min(runs, key=rank)
 
 
 def run_label(run: Run) -> str:
@@ -80,7 +94,7 @@ def snapshot_near(run: Run, t_tff: float, tol: float = SNAPSHOT_TOLERANCE) -> Pa
 def rho_crit_crossing(run: Run) -> tuple[float | None, float | None]:
     """Time [t_ff] rho_max first passes rho_crit and the mass fraction above it then."""
     rc = run.series.attrs.get("rho_crit")
-    if run.solver != "sph" or rc is None:
+    if rc is None:
         return None, None
     t = crossing_time(run.series, "rho_max", float(rc))
     if t is None:
@@ -108,9 +122,11 @@ def summarise(run: Run, reference: Run | None = None,
         crossings={th: crossing_time(ds, "rho_max", th) for th in THRESHOLDS},
         wall_s=float(ds["wall_s"].values[-1]) if ds.sizes.get("time", 0) else None,
     )
-    if run.solver == "sph":
+    if "rho_crit" in ds.attrs:
         s.rho_crit = float(ds.attrs["rho_crit"])
         s.t_rho_crit, s.mass_fraction_above_rho_crit = rho_crit_crossing(run)
+    s.guard = guard_label(run)
+    s.t_guard = guard_broken_at(run)
     if reference is not None and reference.path != run.path:
         s.lag = time_lag(ds, reference.series)
         s.rms_log_rho_cen = rms_log_difference(ds, reference.series, "rho_cen",
@@ -127,14 +143,11 @@ def compare_runs(paths: list[Path], reference: Path | None = None,
                  fragment_times: tuple[float, ...] = FRAGMENT_TIMES,
                  fragment_params: dict | None = None,
                  ) -> tuple[list[Run], Run, list[RunSummary]]:
-    """Read the runs and summarise each against the reference (default: the first grid run,
-    else the first run); returns the runs, the reference and the summaries."""
+    """Read the runs and summarise each against the reference (default: the first run of
+    the method with the lowest ``reference_rank``, the grid); returns the runs, the
+    reference and the summaries."""
     runs = [read_run(p) for p in paths]
-    if reference is not None:
-        ref = read_run(reference)
-    else:
-        grids = [r for r in runs if r.solver == "grid"]
-        ref = grids[0] if grids else runs[0]
+    ref = read_run(reference) if reference is not None else default_reference(runs)
     return runs, ref, [summarise(r, ref, fragment_times, fragment_params) for r in runs]
 
 
@@ -160,6 +173,7 @@ def to_dataset(summaries: list[RunSummary], reference_label: str | None = None):
                               np.array([arr([s.crossings[t] for t in ths]) for s in summaries])),
             "rho_crit": ("run", arr([s.rho_crit for s in summaries])),
             "t_rho_crit": ("run", arr([s.t_rho_crit for s in summaries])),
+            "t_guard": ("run", arr([s.t_guard for s in summaries])),
             "mass_fraction_above_rho_crit": (
                 "run", arr([s.mass_fraction_above_rho_crit for s in summaries])),
             "lag": ("run", arr([s.lag for s in summaries])),
@@ -171,10 +185,12 @@ def to_dataset(summaries: list[RunSummary], reference_label: str | None = None):
         },
         coords={"run": labels, "report_time": rt, "threshold": ths, "fragment_time": ft,
                 "solver": ("run", [s.solver for s in summaries]),
+                "guard": ("run", [s.guard for s in summaries]),
                 "resolution": ("run", [s.resolution for s in summaries])},
     )
     units = {"t_reached": "t_ff", "rho_max_at": "g/cm^3", "rho_cen_at": "g/cm^3",
              "crossing_time": "t_ff", "rho_crit": "g/cm^3", "t_rho_crit": "t_ff",
+             "t_guard": "t_ff",
              "lag": "t_ff", "rms_log_rho_cen": "dex", "wall_s": "s"}
     for k, u in units.items():
         ds[k].attrs["units"] = u
@@ -204,14 +220,16 @@ def format_table(summaries: list[RunSummary], reference_label: str) -> str:
                                                   for t in REPORT_TIMES))
     lines.append("")
     lines.append(f"{'run':28s} " + " ".join(f"{'t(' + f'{th:.0e}' + ')':>10s}" for th in THRESHOLDS)
-                 + f" {'lag':>7s} {'rms dex':>8s} {'t(rho_crit)':>11s} {'M>rc':>6s}")
+                 + f" {'lag':>7s} {'rms dex':>8s} {'t(rho_crit)':>11s} {'M>rc':>6s}"
+                 + f" {'t(guard)':>9s}")
     for s in summaries:
         lines.append(
             f"{s.label:28s} " + " ".join(f"{_f(s.crossings[th], '{:.4f}'):>10s}"
                                          for th in THRESHOLDS)
             + f" {_f(s.lag, '{:+.4f}'):>7s} {_f(s.rms_log_rho_cen, '{:.3f}'):>8s}"
             + f" {_f(s.t_rho_crit, '{:.4f}'):>11s}"
-            + f" {_f(s.mass_fraction_above_rho_crit, '{:.3f}'):>6s}")
+            + f" {_f(s.mass_fraction_above_rho_crit, '{:.3f}'):>6s}"
+            + f" {_f(s.t_guard, '{:.4f}'):>9s}")
     ft = sorted({t for s in summaries for t in s.fragments})
     if ft:
         lines.append("")

@@ -18,10 +18,10 @@ import time
 from pathlib import Path
 
 from cases.runfolder import Run, read_run
+from runner.study import Job, run_study
 
 from .bb97 import FIGURES, RunDef, runs_for
 from .claims import all_claims, claims_markdown
-from .converge import Job, run_study
 from .plots import plot_fig5, plot_rho_max, plot_slices
 
 #: Panels per row of the single-run slice figures (the paper's 2 x 3).
@@ -75,7 +75,7 @@ def draw(figures: list[str], defs: dict[str, RunDef], runs: dict[str, Run], out:
     for key in figures:
         fig = FIGURES[key]
         if key == "fig1":
-            from sph.scene_fig1 import fig1
+            from .scene_fig1 import fig1
 
             res = fig1(figdir)
             ratios = res["ratios"]

@@ -1,4 +1,8 @@
-"""Nested-grid isothermal finite-difference hydrodynamics (ZEUS-like) with PETSc gravity."""
+"""Nested-grid isothermal finite-difference hydrodynamics (ZEUS-like) with PETSc gravity.
+
+The registry entry is :data:`grid.entry.ENTRY`; :class:`~grid.simulation.GridSimulation`
+and :func:`~grid.simulation.build_solver` load (with numba and PETSc) on first use.
+"""
 
 import os
 
@@ -8,6 +12,12 @@ import os
 # this must be set before the OpenMP runtime loads (the first parallel kernel).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from .simulation import GridSimulation, build_solver  # noqa: E402
-
 __all__ = ["GridSimulation", "build_solver"]
+
+
+def __getattr__(name):
+    if name in __all__:
+        from . import simulation
+
+        return getattr(simulation, name)
+    raise AttributeError(f"module 'grid' has no attribute {name!r}")

@@ -29,10 +29,10 @@ import numba
 import numpy as np
 
 from cases.derived import rho0
-from cases.driver import NumericalFailure
-from cases.eos import eos_params
+from cases.eos import EosParams, eos_params
 from cases.geometry import level_geometries
 from cases.ic_grid import make_grid_levels
+from cases.solver import NumericalFailure, Solver
 from cases.spec import CaseSpec
 from cases.units import G
 
@@ -227,14 +227,14 @@ def sweep_order(step_index: int) -> tuple[int, int, int]:
 
 
 
-class GridSimulation:
+class GridSimulation(Solver):
     """Nested-grid hydro state and its time stepping (solver protocol of cases.driver).
 
     Parameters
     ----------
     levels : list of Level
         Base first; each level is the parent of the next.
-    eos : ndarray (4,)
+    eos : cases.eos.EosParams (or 4 numbers: kind, cs^2, rho_1, rho_2)
         :func:`cases.eos.eos_params`.
     courant, viscosity : float
         Courant number and the von Neumann-Richtmyer coefficient C_visc.
@@ -248,6 +248,7 @@ class GridSimulation:
 
     name = "grid"
     unit = "cells"
+    supports_checkpoints = True
 
     def __init__(self, levels: list[Level], eos: np.ndarray, *, courant: float = 0.5,
                  viscosity: float = 0.1, heating: bool = False, heating_eta: float = 0.5,
@@ -255,7 +256,7 @@ class GridSimulation:
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
                  gravity_stats: Callable[[], dict] | None = None):
         self.levels = levels
-        self.eos = np.asarray(eos, dtype=np.float64)
+        self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
         self.viscosity = viscosity
         self.heating = heating
@@ -271,7 +272,7 @@ class GridSimulation:
         self.steps = 0
         self.dt = 0.0
         self.mass_outflow = 0.0
-        self.rho_max = 0.0
+        self._rho_max = 0.0
         self.heat = [heating_params(heating, lev.dx, heating_eta, g_const) for lev in levels]
         self.weights = coverage_weights(levels, self.mirror)
         self.jeans_alarm: dict[str, Any] | None = None
@@ -348,14 +349,19 @@ class GridSimulation:
         tm["source_seconds"] += t2 - t1
         tm["transport_seconds"] += t3 - t2
         tm["gravity_seconds"] += time.perf_counter() - t3
-        self.rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
+        self._rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
 
     @property
+    def rho_max(self) -> float:
+        """Largest density of all levels after the last step [g/cm^3]."""
+        return self._rho_max
+
+    @property
     def dt_min(self) -> float:
-        """The last (global) time step [s]; the driver compares it with time.dt_floor."""
+        """The last (global) time step [s]; the run loop compares it with time.dt_floor."""
         return self.dt if self.steps else math.inf
 
     def dt_min_where(self) -> str:
@@ -395,15 +401,27 @@ class GridSimulation:
                 pos = [float(lev.geometry.centres(a)[idx[a]]) for a in range(3)]
                 self.jeans_alarm = {"t": self.t, "t_tff": self.t / self.t_unit, "level": k,
                                     "J": float(j0), "position_cm": pos}
-                self._report(
-                    f"Jeans number J = {j0:.3f} > eta_p = {self.heating_eta:.2f} without "
-                    f"heating on level {k} at t/t_ff = {self.t / self.t_unit:.4f}, x = "
-                    f"({pos[0]:.3e}, {pos[1]:.3e}, {pos[2]:.3e}) cm"
-                    + ("" if self.heating else " (heating is off: unresolved)"))
         out["jeans_eff_max"] = j_eff
         out["n_heated"] = float(n_heated)
         self._jeans = out
         return out
+
+    def guard_ratio(self) -> float:
+        """The resolution guard: the largest Jeans number without heating over eta_p, as
+        of the last Jeans check (every ``JEANS_CHECK_EVERY`` steps and every series row);
+        NaN before the first."""
+        js = [v for k, v in self._jeans.items() if k.startswith("jeans_max")]
+        return max(js) / self.heating_eta if js else math.nan
+
+    def guard_where(self) -> str:
+        """Level, Jeans number and position of the cell that first broke the guard."""
+        a = self.jeans_alarm
+        if a is None:
+            return ""
+        x, y, z = a["position_cm"]
+        return (f"J = {a['J']:.3f} > eta_p = {self.heating_eta:.2f} without heating on level "
+                f"{a['level']} at x = ({x:.3e}, {y:.3e}, {z:.3e}) cm"
+                + ("" if self.heating else " (heating is off: unresolved)"))
 
     def attach_log(self, sink: Callable[[str], None]) -> None:
         """Send the gravity solver's statistics (KSP/PC, iterations, residual per level) to
@@ -443,7 +461,7 @@ class GridSimulation:
         self.steps = int(state["steps"])
         self.dt = float(state["dt"])
         self.mass_outflow = float(state["mass_outflow"])
-        self.rho_max = float(state["rho_max"])
+        self._rho_max = float(state["rho_max"])
         self.jeans_alarm = json.loads(state["jeans_alarm"])
         self._jeans = json.loads(state["jeans"])
         for k, lev in enumerate(self.levels):
@@ -482,7 +500,7 @@ class GridSimulation:
         d.update(self._check_jeans())
         d["mass_outflow"] = self.mass_outflow
         d["cfl_dt"] = self.dt
-        self.rho_max = d["rho_max"]
+        self._rho_max = d["rho_max"]
         return d
 
     def progress(self) -> dict[str, Any]:

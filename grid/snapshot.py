@@ -14,6 +14,9 @@ from typing import Any
 import h5py
 import numpy as np
 
+from cases.solver import SnapshotFormat
+from cases.window import Window
+
 from .levels import Level
 
 
@@ -79,3 +82,105 @@ def load_level(path: str | Path, index: int):
     ds.attrs.update({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in root.items()})
     ds.attrs.update({"level": index, "dx": dx, "origin": origin.tolist()})
     return ds
+
+
+def read_levels(path: str | Path) -> list[dict]:
+    """Every level of a snapshot, coarsest first: origin (3,) [cm], dx [cm], rho
+    (nx, ny, nz) [g/cm^3] and the velocities vx, vy, vz averaged from the faces to the
+    cell centres [cm/s]."""
+    out = []
+    with h5py.File(path, "r") as f:
+        names = sorted(k for k in f if k.startswith("level_"))
+        for name in names:
+            g = f[name]
+            rho = g["rho"][...]
+            lev = {"origin": np.asarray(g.attrs["origin"], dtype=float),
+                   "dx": float(g.attrs["dx"]), "rho": rho}
+            for ax, key in enumerate(("vx", "vy", "vz")):
+                v = g[key][...] if key in g else np.zeros_like(rho)
+                if v.shape[ax] == rho.shape[ax] + 1:  # face-staggered: average to centres
+                    sl0 = [slice(None)] * 3
+                    sl1 = [slice(None)] * 3
+                    sl0[ax] = slice(0, -1)
+                    sl1[ax] = slice(1, None)
+                    v = 0.5 * (v[tuple(sl0)] + v[tuple(sl1)])
+                lev[key] = v
+            out.append(lev)
+    return out
+
+
+def sample_levels(levels: list[dict], points: np.ndarray, key: str = "rho") -> np.ndarray:
+    """Values of ``key`` at points (M, 3) [cm] from the finest level covering each point
+    (NaN outside every level)."""
+    out = np.full(points.shape[0], np.nan)
+    done = np.zeros(points.shape[0], dtype=bool)
+    for lev in reversed(levels):  # finest first
+        arr = lev[key]
+        idx = np.floor((points - lev["origin"]) / lev["dx"]).astype(np.int64)
+        ok = ~done & np.all(idx >= 0, axis=1) & np.all(idx < np.array(arr.shape), axis=1)
+        if np.any(ok):
+            i = idx[ok]
+            out[ok] = arr[i[:, 0], i[:, 1], i[:, 2]]
+            done |= ok
+    return out
+
+
+def _covered(parent: dict, child: dict) -> np.ndarray:
+    """Cells of ``parent`` (bool, its shape) that lie under ``child``."""
+    shape = parent["rho"].shape
+    mask = np.zeros(shape, dtype=bool)
+    lo = np.rint((child["origin"] - parent["origin"]) / parent["dx"]).astype(int)
+    n = np.rint(np.array(child["rho"].shape) * child["dx"] / parent["dx"]).astype(int)
+    sl = tuple(slice(max(lo[a], 0), min(lo[a] + n[a], shape[a])) for a in range(3))
+    mask[sl] = True
+    return mask
+
+
+class GridSnapshots(SnapshotFormat):
+    """The reader of nested-grid snapshots (this module's layout) for compare and the
+    studies."""
+
+    name = "grid-levels-hdf5"
+
+    def can_open(self, path) -> bool:
+        """An HDF5 file with groups level_00, level_01, ..."""
+        try:
+            with h5py.File(path, "r") as f:
+                return any(k.startswith("level_") for k in f)
+        except OSError:
+            return False
+
+    def time(self, path) -> float:
+        """The root attribute t [s]."""
+        with h5py.File(path, "r") as f:
+            return float(f.attrs["t"])
+
+    def sample(self, path, window: Window, fields=("rho",), smoothing=None):
+        """Fields at the window's cell centres from the finest level covering each."""
+        levels = read_levels(path)
+        pts = window.points()
+        return {k: sample_levels(levels, pts, k).reshape(window.cells) for k in fields}
+
+    def guard(self, path, window: Window, attrs, spec, smoothing=None) -> np.ndarray:
+        """J / eta_p with J = dx / lambda_J(rho) without heating (``grid.heating_eta``)."""
+        from cases.derived import jeans_number
+
+        levels = read_levels(path)
+        for lev in levels:
+            lev["J"] = jeans_number(lev["dx"], lev["rho"], spec.eos.cs)
+        j = sample_levels(levels, window.points(), "J").reshape(window.cells)
+        return j / spec.grid.heating_eta
+
+    def total_mass(self, path) -> float:
+        """Sum of rho dx^3 over the cells no finer level covers (times 2 with the
+        equatorial mirror) [g]."""
+        with h5py.File(path, "r") as f:
+            mirror = bool(f.attrs.get("mirror_z", 0))
+        levels = read_levels(path)
+        total = 0.0
+        for k, lev in enumerate(levels):
+            keep = np.ones(lev["rho"].shape, dtype=bool)
+            if k + 1 < len(levels):
+                keep &= ~_covered(lev, levels[k + 1])
+            total += float(lev["rho"][keep].sum()) * lev["dx"] ** 3
+        return total * (2.0 if mirror else 1.0)

@@ -1,4 +1,8 @@
-"""SPH solver: grad-h SPH with octree self-gravity and block time steps."""
+"""SPH solver: grad-h SPH with octree self-gravity and block time steps.
+
+The registry entry is :data:`sph.entry.ENTRY`; :class:`~sph.simulation.SphSolver`
+and :func:`~sph.simulation.build_solver` load (with numba) on first use.
+"""
 
 import os
 
@@ -9,6 +13,12 @@ import os
 # Read when numba's OpenMP layer starts, i.e. at the first parallel call.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from .simulation import SphSolver, build_solver  # noqa: E402
-
 __all__ = ["SphSolver", "build_solver"]
+
+
+def __getattr__(name):
+    if name in __all__:
+        from . import simulation
+
+        return getattr(simulation, name)
+    raise AttributeError(f"module 'sph' has no attribute {name!r}")

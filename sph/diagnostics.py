@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from cases.eos import internal_energy
+from cases.eos import EosParams, internal_energy
 
 from .density import density_at_points
 
@@ -39,8 +39,8 @@ def solver_diagnostics(solver) -> dict[str, float]:
     above = rho_cgs > solver.rho_crit
     e_kin = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", st.vel, st.vel)))
     e_grav = 0.5 * float(np.sum(m * solver.pot))
-    eos_cgs = np.array([solver.eos[0], solver.eos[1] * u.velocity**2,
-                        solver.eos[2] * u.density, solver.eos[3] * u.density])
+    e = solver.eos
+    eos_cgs = EosParams(e.kind, e.cs2 * u.velocity**2, e.rho1 * u.density, e.rho2 * u.density)
     e_therm = thermal_energy(m * u.mass, rho_cgs, eos_cgs)
     bins = st.bins
     dt_top = solver.stepper.last_dt_top

@@ -96,14 +96,6 @@ class BlockStepper:
         self.tick = 0.0
         self.dt_top = 0.0
 
-    def top_step(self, dt_cap: float) -> int:
-        """One top-level step of length ``min(max dt_req, dt_cap)``; returns particle updates."""
-        self.begin_top(dt_cap)
-        updates = 0
-        while self.in_flight:
-            updates += self.substep()
-        return updates
-
     def begin_top(self, dt_cap: float) -> None:
         """Open a top-level step of length ``min(max dt_req, dt_cap)`` at a synchronised state.
 

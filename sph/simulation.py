@@ -33,9 +33,9 @@ from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from cases.derived import cloud_mass, critical_density
-from cases.driver import NumericalFailure
 from cases.eos import eos_params
 from cases.ic_particles import make_particles
+from cases.solver import NumericalFailure, Solver
 from cases.spec import CaseSpec
 from cases.units import CodeUnits
 
@@ -109,7 +109,7 @@ def kdtree_gather(pos, radius, active):
     return _csr_from_lists(list(lists), active, pos.shape[0])
 
 
-class SphSolver:
+class SphSolver(Solver):
     """Grad-h SPH with tree gravity and block time steps, built from a case spec.
 
     Parameters
@@ -128,6 +128,7 @@ class SphSolver:
 
     name = "sph"
     unit = "particles"
+    supports_checkpoints = True
 
     def __init__(self, spec: CaseSpec, max_bins: int | None = None, limiter: bool = True,
                  particles=None, dt_max_tff: float = 0.05):
@@ -142,8 +143,7 @@ class SphSolver:
         pos = np.ascontiguousarray(p.pos / u.length)
         vel = np.ascontiguousarray(p.vel / u.velocity)
         eos = eos_params(spec)
-        self.eos = np.array([eos[0], eos[1] / u.velocity**2, eos[2] / u.density,
-                             eos[3] / u.density])
+        self.eos = eos.in_units(u.velocity, u.density)
         self.h_fact = h_factor(s.n_neigh)
         self.h_min = s.h_min / u.length
         self.form = form_code(s.softening, s.epsilon)
@@ -443,6 +443,14 @@ class SphSolver:
             ("cell", nn), ("delta", nn))}
         skeleton = Tree(**parts, **empty, size=float(state["layout_size"]))
         return refit_tree(skeleton, self.state.pos, self.mass, self.h)
+
+    def guard_ratio(self) -> float:
+        """The resolution guard rho_max / rho_crit (Bate & Burkert 1997, eq. 7)."""
+        return self.rho_max / self.rho_crit
+
+    def guard_where(self) -> str:
+        """Where the densest particle is [cm] and the mass fraction above rho_crit."""
+        return self.rho_crit_report()
 
     def rho_crit_report(self) -> str:
         """Where the densest particle is [cm] and the mass fraction above rho_crit."""

@@ -26,6 +26,9 @@ from typing import Any
 import h5py
 import numpy as np
 
+from cases.solver import SnapshotFormat
+from cases.window import Window
+
 DATASET_UNITS = {
     "Coordinates": "cm",
     "Velocities": "cm/s",
@@ -111,3 +114,60 @@ def read_snapshot(path) -> dict[str, Any]:
         for name, ds in f["PartType0"].items():
             out[name] = ds[()]
     return out
+
+
+def read_particles(path) -> dict[str, np.ndarray]:
+    """Positions (N, 3) [cm], velocities (N, 3) [cm/s], masses (N,) [g], smoothing
+    lengths h (N,) [cm, kernel support 2h] and densities (N,) [g/cm^3] of a snapshot."""
+    names = {"pos": "Coordinates", "vel": "Velocities", "mass": "Masses",
+             "h": "SmoothingLength", "rho": "Density"}
+    with h5py.File(path, "r") as f:
+        g = f["PartType0"]
+        return {k: g[v][...] for k, v in names.items()}
+
+
+class SphSnapshots(SnapshotFormat):
+    """The reader of SPH snapshots (this module's layout) for compare and the studies."""
+
+    name = "sph-hdf5"
+
+    def can_open(self, path) -> bool:
+        """A GADGET/SWIFT-layout file with gas particles."""
+        try:
+            with h5py.File(path, "r") as f:
+                return "PartType0" in f and "Header" in f
+        except OSError:
+            return False
+
+    def time(self, path) -> float:
+        """Header/Time [s]."""
+        with h5py.File(path, "r") as f:
+            return float(f["Header"].attrs["Time"])
+
+    def sample(self, path, window: Window, fields=("rho",), smoothing=None):
+        """Kernel-interpolated density rho(x_c) = sum_j m_j W(|x_c - x_j|, max(h_j, s))
+        and mass-weighted velocities on the window's cell centres, s = ``smoothing``
+        (default the window's cell size) so that no particle falls between centres."""
+        from .deposit_kernels import deposit_sph
+
+        p = read_particles(path)
+        floor = window.dx if smoothing is None else smoothing
+        cells = np.array(window.cells, dtype=np.int64)
+        rho = deposit_sph(p["pos"], p["mass"], p["h"], window.lower, window.dx, cells, floor)
+        out = {"rho": rho}
+        for a, key in enumerate(("vx", "vy", "vz")):
+            if key in fields:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    out[key] = deposit_sph(p["pos"], p["mass"] * p["vel"][:, a], p["h"],
+                                           window.lower, window.dx, cells, floor) / rho
+        return {k: out[k] for k in fields}
+
+    def guard(self, path, window: Window, attrs, spec, smoothing=None) -> np.ndarray:
+        """rho / rho_crit on the window's cells (rho_crit from the run's series)."""
+        rho = self.sample(path, window, ("rho",), smoothing)["rho"]
+        return rho / float(attrs["rho_crit"])
+
+    def total_mass(self, path) -> float:
+        """Sum of the particle masses [g]."""
+        with h5py.File(path, "r") as f:
+            return float(f["PartType0"]["Masses"][...].sum())

@@ -4,17 +4,16 @@ import io
 
 import numpy as np
 import pytest
+from analytic import free_fall_density_ratio
 
 from cases.derived import free_fall_time, rho0
-from cases.reference import free_fall_density_ratio
 from cases.spec import load_case
 from compare import DisagreementError, assert_agree
 from compare.report import compare_runs
-from compare.runner import run_case
+from runner.session import run_case
 
 pytest.importorskip("petsc4py")
-import grid  # noqa: E402
-import sph  # noqa: E402
+from cases import registry  # noqa: E402
 
 SMALL_GRID = ["grid.base_cells=32", "grid.levels=1", "grid.sub_nx=32", "grid.sub_ny=32",
               "grid.sub_nz=16", "grid.mirror_z=true"]
@@ -26,8 +25,8 @@ def collapse(tmp_path_factory):
     out = tmp_path_factory.mktemp("collapse")
     spec = load_case("uniform_collapse", ["sph.n_particles=3000", "output.every=0.05",
                                           "output.snapshot_every=0.5", *SMALL_GRID])
-    for name, mod in (("sph", sph), ("grid", grid)):
-        assert run_case(mod, spec, name, out / name, until=0.91, quiet=True) == 0
+    for name in ("sph", "grid"):
+        assert run_case(registry.get(name), spec, out / name, until=0.91, quiet=True) == 0
     return spec, out
 
 
@@ -56,9 +55,9 @@ def bb93_low(tmp_path_factory):
     spec = load_case("bb93", ["sph.n_particles=4000", "output.every=0.02",
                               "output.snapshot_every=0.5", *SMALL_GRID])
     logs = {}
-    for name, mod in (("sph", sph), ("grid", grid)):
+    for name in ("sph", "grid"):
         stream = io.StringIO()
-        assert run_case(mod, spec, name, out / name, until=1.12, stream=stream) == 0
+        assert run_case(registry.get(name), spec, out / name, until=1.12, stream=stream) == 0
         logs[name] = stream.getvalue()
     return spec, out, logs
 
@@ -79,8 +78,9 @@ def test_low_n_failure_mode_is_flagged_before_fragmentation(bb93_low):
     """At N = 4000, rho_crit (1.1e-16) is passed near 1.08 t_ff, before the binary forms
     (~1.20 t_ff in the paper): the run says so and compare reports the crossing."""
     spec, out, logs = bb93_low
-    assert "passed rho_crit" in logs["sph"] and "Jeans mass is no longer resolved" in logs["sph"]
-    assert "passed rho_crit" in (out / "sph" / "run.log").read_text()
+    assert "resolution guard broken" in logs["sph"]
+    assert "Jeans mass is no longer resolved" in logs["sph"]
+    assert "resolution guard broken" in (out / "sph" / "run.log").read_text()
     _, _, summaries = compare_runs([out / "sph", out / "grid"])
     s = next(s for s in summaries if s.solver == "sph")
     assert s.t_rho_crit is not None and s.t_rho_crit < 1.2

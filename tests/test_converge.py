@@ -6,7 +6,8 @@ import pytest
 from synthetic_runs import SPEC, write_run
 
 from cases.runfolder import read_run
-from compare.converge import Job, job_done, plan_jobs, plot_speed_accuracy, study_table
+from compare.converge import plot_speed_accuracy, study_table
+from runner.study import Job, job_done, plan_jobs
 
 
 @pytest.fixture
@@ -50,14 +51,14 @@ def test_chart_and_job_skipping(study, tmp_path):
 
 
 def test_plan_jobs(tmp_path):
-    jobs = plan_jobs(["eos.cs=2e4"], [10000, 20000], [0, 1], tmp_path)
+    jobs = plan_jobs(["eos.cs=2e4"], {"grid": [0, 1], "sph": [10000, 20000]}, tmp_path)
     assert [j.folder.name for j in jobs] == ["sph-N10000", "sph-N20000", "grid-L0", "grid-L1"]
     assert jobs[0].overrides == ("eos.cs=2e4", "sph.n_particles=10000")
 
 
 ORPHAN_SCRIPT = """
 from pathlib import Path
-from compare.converge import Job, run_study
+from runner.study import Job, run_study
 job = Job("sph", "N=8000", ("sph.n_particles=8000", "output.checkpoint_every_tff=0.05"),
           Path({out!r}), case="bb93")
 run_study("bb93", [job], 1.3, 1)

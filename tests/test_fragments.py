@@ -6,8 +6,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from cases.units import M_SUN
-from compare.fields import Window, grid_to_window, read_levels, sph_to_window
+from cases.window import Window
 from compare.fragments import find_fragments
+from grid.snapshot import GridSnapshots
+from sph.snapshot import SphSnapshots
 
 R = 5e16
 WINDOW = Window((0.25 * R, 0.25 * R, 0.125 * R), (64, 64, 32))
@@ -40,6 +42,23 @@ def particles(centres, n_per=4000, seed=1):
     return {"pos": pos, "mass": mass, "h": 0.5 * d[:, -1]}
 
 
+def sph_to_window(tmp_path, p, window):
+    """The particles written as an SPH snapshot and read back onto the window."""
+    path = tmp_path / "sph.hdf5"
+    with h5py.File(path, "w") as f:
+        f.create_group("Header").attrs["Time"] = 0.0
+        g = f.create_group("PartType0")
+        g["Coordinates"], g["Masses"], g["SmoothingLength"] = p["pos"], p["mass"], p["h"]
+        g["Velocities"] = np.zeros_like(p["pos"])
+        g["Density"] = np.ones_like(p["mass"])
+    return SphSnapshots().sample(path, window)["rho"]
+
+
+def grid_to_window(path, window):
+    """A grid snapshot read onto the window."""
+    return GridSnapshots().sample(path, window)["rho"]
+
+
 def grid_snapshot(tmp_path, centres):
     """A two-level nested grid snapshot of the analytic field."""
     path = tmp_path / "grid.hdf5"
@@ -62,9 +81,8 @@ def grid_snapshot(tmp_path, centres):
 @pytest.mark.parametrize("n", [1, 2, 3, 5])
 def test_same_count_from_particles_and_grid(tmp_path, n):
     centres = clump_centres(n, separation=8 * SIGMA)
-    from_grid = find_fragments(grid_to_window(read_levels(grid_snapshot(tmp_path, centres)),
-                                              WINDOW), WINDOW)
-    from_sph = find_fragments(sph_to_window(particles(centres), WINDOW), WINDOW)
+    from_grid = find_fragments(grid_to_window(grid_snapshot(tmp_path, centres), WINDOW), WINDOW)
+    from_sph = find_fragments(sph_to_window(tmp_path, particles(centres), WINDOW), WINDOW)
     assert from_grid.count == n
     assert from_sph.count == n
     # each found peak lies near a true centre
@@ -75,20 +93,19 @@ def test_same_count_from_particles_and_grid(tmp_path, n):
 
 def test_clumps_closer_than_resolution_are_one(tmp_path):
     centres = clump_centres(2, separation=0.8 * SIGMA)
-    from_grid = find_fragments(grid_to_window(read_levels(grid_snapshot(tmp_path, centres)),
-                                              WINDOW), WINDOW)
-    from_sph = find_fragments(sph_to_window(particles(centres), WINDOW), WINDOW)
+    from_grid = find_fragments(grid_to_window(grid_snapshot(tmp_path, centres), WINDOW), WINDOW)
+    from_sph = find_fragments(sph_to_window(tmp_path, particles(centres), WINDOW), WINDOW)
     assert from_grid.count == 1 and from_sph.count == 1
 
 
-def test_sph_deposit_conserves_mass():
+def test_sph_deposit_conserves_mass(tmp_path):
     p = particles(clump_centres(1, 0.0))
-    rho = sph_to_window(p, WINDOW)
+    rho = sph_to_window(tmp_path, p, WINDOW)
     assert abs(rho.sum() * WINDOW.dx**3 / p["mass"].sum() - 1) < 0.03
 
 
 def test_threshold_and_min_mass_remove_clumps(tmp_path):
     centres = clump_centres(3, separation=8 * SIGMA)
-    rho = grid_to_window(read_levels(grid_snapshot(tmp_path, centres)), WINDOW)
+    rho = grid_to_window(grid_snapshot(tmp_path, centres), WINDOW)
     assert find_fragments(rho, WINDOW, threshold=10 * rho.max()).count == 0
     assert find_fragments(rho, WINDOW, min_mass=10 * CLUMP_MASS).count == 0

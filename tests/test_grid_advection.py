@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cases.eos import isothermal
 from cases.geometry import LevelGeometry
 from grid.levels import ScratchPool, level_from_arrays
 from grid.simulation import GridSimulation
@@ -38,7 +39,7 @@ def advect(n: int) -> float:
     rho = np.broadcast_to(blob(x, y, 0.0), geo.shape).copy()
     vs = [np.full(geo.shape, v) for v in VEL]
     lev = level_from_arrays(geo, rho, *vs, ScratchPool())
-    sim = GridSimulation([lev], np.array([0.0, 1e-12, 0.0, 0.0]), courant=0.5, viscosity=0.1,
+    sim = GridSimulation([lev], isothermal(1e-12), courant=0.5, viscosity=0.1,
                          g_const=0.0,
                          boundaries=[("periodic", "periodic")] * 3)
     mass0 = lev.active("rho").sum()

@@ -17,8 +17,9 @@ import pytest
 
 pytest.importorskip("petsc4py")
 
+from analytic import free_fall_density_ratio  # noqa: E402
+
 from cases.derived import free_fall_time, rho0  # noqa: E402
-from cases.reference import free_fall_density_ratio  # noqa: E402
 from cases.spec import load_case  # noqa: E402
 from grid import build_solver  # noqa: E402
 

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from cases.eos import isothermal
 from cases.geometry import LevelGeometry
 from cases.units import G
 from grid.levels import ScratchPool, level_from_arrays
@@ -48,7 +49,7 @@ def run_mode(wavelength: float, t_end: float, kind: str, samples: int = 60):
     rho = RHO0 * (1 + AMP * np.cos(k * x))[:, None, None] * np.ones(geo.shape)
     z = np.zeros(geo.shape)
     lev = level_from_arrays(geo, rho, z, z, z, ScratchPool())
-    sim = GridSimulation([lev], np.array([0.0, CS**2, 0.0, 0.0]), viscosity=0.1,
+    sim = GridSimulation([lev], isothermal(CS**2), viscosity=0.1,
                          boundaries=[("periodic", "periodic")] * 3,
                          gravity=periodic_gravity(kind, geo))
     times, amps = [0.0], [AMP]

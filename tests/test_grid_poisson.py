@@ -11,10 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse
 
-from cases.geometry import LevelGeometry, level_geometries
-from cases.spec import load_case
-from cases.units import M_SUN, G
-from grid.bench_poisson import (
+from bench.poisson import (
     bench_poisson,
     gaussian_density,
     gaussian_potential,
@@ -22,6 +19,9 @@ from grid.bench_poisson import (
     uniform_sphere_density,
     uniform_sphere_potential,
 )
+from cases.geometry import LevelGeometry, level_geometries
+from cases.spec import load_case
+from cases.units import M_SUN, G
 from grid.multipole import (
     boundary_codes,
     face_points,

@@ -9,11 +9,11 @@ import h5py
 import numpy as np
 import pytest
 
-from cases.driver import run_simulation
 from cases.runfolder import SERIES_VARIABLES, RunWriter, read_run, validate_run
 from cases.spec import load_case
 from grid import build_solver
 from grid.snapshot import load_level
+from runner.loop import run_simulation
 
 SMALL = ["grid.base_cells=16", "grid.levels=1", "grid.sub_nx=16", "grid.sub_ny=16",
          "grid.sub_nz=16", "output.every=0.01", "output.snapshot_every=0.01"]

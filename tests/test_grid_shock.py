@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from cases.eos import isothermal
 from cases.geometry import LevelGeometry
 from grid.levels import ScratchPool, level_from_arrays
 from grid.simulation import GridSimulation
@@ -91,7 +92,7 @@ def run_tube(axis: int, viscosity: float, n: int = N):
     lev = level_from_arrays(geo, rho, zero, zero, zero, ScratchPool())
     bounds = [("periodic", "periodic")] * 3
     bounds[axis] = ("outflow", "outflow")
-    sim = GridSimulation([lev], np.array([0.0, CS**2, 0.0, 0.0]), courant=0.5,
+    sim = GridSimulation([lev], isothermal(CS**2), courant=0.5,
                          viscosity=viscosity, boundaries=bounds, g_const=0.0)
     while sim.t < T_END * (1 - 1e-12):
         sim.step(T_END)

@@ -13,13 +13,13 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
-from toy_solver import ToyModule
+from toy_solver import toy_entry
 
 from cases import checkpoint as ck
 from cases.checkpoint import CheckpointError, newest_valid_checkpoint, write_checkpoint
 from cases.runfolder import RunFolderError
 from cases.spec import load_case
-from compare.runner import run_case
+from runner.session import run_case
 
 SPEC = load_case("bb93", ["output.every=0.05", "output.snapshot_every=0.1",
                           "output.checkpoint_every_tff=0.1"])
@@ -37,11 +37,11 @@ def status(path):
 
 def test_resume_gives_the_same_series_as_an_uninterrupted_run(tmp_path):
     full = tmp_path / "full"
-    assert run_case(ToyModule(dt=DT), SPEC, "sph", full, until=0.6, quiet=True) == 0
+    assert run_case(toy_entry(dt=DT), SPEC, full, until=0.6, quiet=True) == 0
     part = tmp_path / "part"
-    assert run_case(ToyModule(dt=DT), SPEC, "sph", part, until=0.35, quiet=True) == 0
+    assert run_case(toy_entry(dt=DT), SPEC, part, until=0.35, quiet=True) == 0
     assert newest_valid_checkpoint(part) is not None
-    assert run_case(ToyModule(dt=DT), SPEC, "sph", part, until=0.6, quiet=True,
+    assert run_case(toy_entry(dt=DT), SPEC, part, until=0.6, quiet=True,
                     resume=True) == 0
     a, b = series(full), series(part)
     assert a.sizes["time"] == b.sizes["time"] == 13
@@ -58,23 +58,23 @@ def test_resume_gives_the_same_series_as_an_uninterrupted_run(tmp_path):
 
 def test_resume_refuses_a_different_spec(tmp_path):
     out = tmp_path / "r"
-    run_case(ToyModule(dt=DT), SPEC, "sph", out, until=0.25, quiet=True)
+    run_case(toy_entry(dt=DT), SPEC, out, until=0.25, quiet=True)
     other = SPEC.replace(**{"sph.n_particles": 12345, "cloud.omega": 1e-13})
     with pytest.raises(RunFolderError, match=r"sph.n_particles \(30000 there, 12345 requested\)"):
-        run_case(ToyModule(dt=DT), other, "sph", out, until=0.5, quiet=True, resume=True)
+        run_case(toy_entry(dt=DT), other, out, until=0.5, quiet=True, resume=True)
 
 
 def test_run_refuses_to_overwrite_without_force(tmp_path):
     out = tmp_path / "r"
-    run_case(ToyModule(dt=DT), SPEC, "sph", out, until=0.1, quiet=True)
+    run_case(toy_entry(dt=DT), SPEC, out, until=0.1, quiet=True)
     with pytest.raises(RunFolderError, match="--force"):
-        run_case(ToyModule(dt=DT), SPEC, "sph", out, until=0.1, quiet=True)
-    assert run_case(ToyModule(dt=DT), SPEC, "sph", out, until=0.1, quiet=True, force=True) == 0
+        run_case(toy_entry(dt=DT), SPEC, out, until=0.1, quiet=True)
+    assert run_case(toy_entry(dt=DT), SPEC, out, until=0.1, quiet=True, force=True) == 0
 
 
 def test_nan_stops_the_run_with_a_diagnostic_snapshot(tmp_path, capsys):
     out = tmp_path / "r"
-    code = run_case(ToyModule(dt=DT, nan_at=0.32 * SPEC.time.t_ff_quoted), SPEC, "sph", out,
+    code = run_case(toy_entry(dt=DT, nan_at=0.32 * SPEC.time.t_ff_quoted), SPEC, out,
                     until=0.6, quiet=True)
     err = capsys.readouterr().err
     assert code == 1
@@ -86,10 +86,10 @@ def test_nan_stops_the_run_with_a_diagnostic_snapshot(tmp_path, capsys):
 
 
 def test_time_step_floor_stops_the_run(tmp_path, capsys):
-    code = run_case(ToyModule(dt=DT, dt_floor=2 * DT), SPEC, "sph", tmp_path / "r",
+    code = run_case(toy_entry(dt=DT, dt_floor=2 * DT), SPEC, tmp_path / "r",
                     until=0.2, quiet=True)
     err = capsys.readouterr().err
-    assert code == 1 and "time step at particle 3" in err and "below the floor" in err
+    assert code == 1 and "time step at element 3" in err and "below the floor" in err
 
 
 def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
@@ -124,8 +124,8 @@ def test_full_disk_gives_a_clear_error(tmp_path, capsys):
     if r.returncode != 0:
         pytest.skip("cannot mount a tmpfs here")
     try:
-        code = run_case(ToyModule(dt=0.002 * SPEC.time.t_ff_quoted), SPEC.replace(
-            **{"output.every": 0.01, "output.snapshot_every": 0.01}), "sph", mnt / "r",
+        code = run_case(toy_entry(dt=0.002 * SPEC.time.t_ff_quoted), SPEC.replace(
+            **{"output.every": 0.01, "output.snapshot_every": 0.01}), mnt / "r",
             until=3.0, quiet=True)
         err = capsys.readouterr().err
         assert code == 1
@@ -142,11 +142,11 @@ SCRIPT = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
     from cases.spec import load_case
-    from compare.runner import run_case
-    from toy_solver import ToyModule
+    from runner.session import run_case
+    from toy_solver import toy_entry
     spec = load_case("bb93", ["output.every=0.05"])
-    mod = ToyModule(dt=0.01 * spec.time.t_ff_quoted, sleep=0.02)
-    sys.exit(run_case(mod, spec, "sph", {out!r}, until=5.0, resume={resume}))
+    entry = toy_entry(dt=0.01 * spec.time.t_ff_quoted, sleep=0.02)
+    sys.exit(run_case(entry, spec, {out!r}, until=5.0, resume={resume}))
 """)
 
 
@@ -189,9 +189,9 @@ def test_signal_writes_checkpoint_and_exits(tmp_path, sig, code):
 
 
 def test_bench_run_reports_cost(tmp_path):
-    from compare.bench_run import bench_run
+    from bench.run import bench_run
 
-    r = bench_run(ToyModule(dt=DT), SPEC, "sph", 0.2)
+    r = bench_run(toy_entry(dt=DT), SPEC, 0.2)
     assert r["exit_status"] == 0 and r["steps"] == 16 and r["t_tff"] == pytest.approx(0.2)
     assert r["updates_per_second"] > 0 and r["peak_rss_mb"] > 0 and r["cpu_s"] >= 0
     for key in ("wall_s", "setup_s", "threads"):

@@ -1,11 +1,11 @@
-"""The Fig. 1 scene (sph.scene_fig1) against the paper's claims (Section 3)."""
+"""The Fig. 1 scene (compare.scene_fig1) against the paper's claims (Section 3)."""
 
 import numpy as np
 import pytest
 import xarray as xr
 
 from cases.units import G
-from sph.scene_fig1 import clump, fig1
+from compare.scene_fig1 import clump, fig1
 
 
 @pytest.fixture(scope="module")

@@ -6,14 +6,16 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import xarray as xr
 
+from cases import registry
 from cases.checkpoint import newest_valid_checkpoint
 from cases.spec import load_case
-from compare.runner import run_case
+from runner.session import run_case
 
 OUTPUT = ["output.every=0.02", "output.snapshot_every=0.04", "output.checkpoint_every_tff=0.04"]
 CASES = {
@@ -29,11 +31,8 @@ def series(path):
 
 
 def module(solver):
-    if solver == "sph":
-        import sph
-        return sph
-    import grid
-    return grid
+    """The registry entry of a method."""
+    return registry.get(solver)
 
 
 @pytest.mark.parametrize("solver", ["sph", "grid"])
@@ -41,10 +40,9 @@ def test_stop_and_resume_is_bitwise_identical(tmp_path, solver):
     case, overrides, until = CASES[solver]
     spec = load_case(case, overrides)
     mod = module(solver)
-    assert run_case(mod, spec, solver, tmp_path / "full", until=until, quiet=True) == 0
-    assert run_case(mod, spec, solver, tmp_path / "part", until=until / 2, quiet=True) == 0
-    assert run_case(mod, spec, solver, tmp_path / "part", until=until, quiet=True,
-                    resume=True) == 0
+    assert run_case(mod, spec, tmp_path / "full", until=until, quiet=True) == 0
+    assert run_case(mod, spec, tmp_path / "part", until=until / 2, quiet=True) == 0
+    assert run_case(mod, spec, tmp_path / "part", until=until, quiet=True, resume=True) == 0
     a, b = series(tmp_path / "full"), series(tmp_path / "part")
     assert a.sizes["time"] == b.sizes["time"]
     for v in a.data_vars:
@@ -63,10 +61,10 @@ def test_stop_and_resume_is_bitwise_identical(tmp_path, solver):
 SCRIPT = """
 import sys
 from cases.spec import load_case
-from compare.runner import run_case
-import {solver} as mod
+from cases import registry
+from runner.session import run_case
 spec = load_case({case!r}, {overrides!r})
-sys.exit(run_case(mod, spec, {solver!r}, {out!r}, until=50.0, resume={resume}))
+sys.exit(run_case(registry.get({solver!r}), spec, {out!r}, until=50.0, resume={resume}))
 """
 
 
@@ -111,26 +109,25 @@ def test_sigterm_to_a_real_run(tmp_path, solver):
     np.testing.assert_allclose(np.diff(t), 0.02, rtol=1e-9, atol=1e-12)
 
 
-class FaultyModule:
-    """A solver package whose solver is real but gets a fault forced into it."""
+def FaultyModule(solver, fault, after_steps):
+    """A method's registry entry whose solver is real but gets a fault forced into it
+    after ``after_steps`` steps."""
+    entry = module(solver)
 
-    def __init__(self, solver, fault, after_steps):
-        self.mod = module(solver)
-        self.fault = fault
-        self.after = after_steps
-
-    def build_solver(self, spec, **options):
-        sim = self.mod.build_solver(spec, **options)
+    def build(spec, **options):
+        sim = entry.build(spec, **options)
         real_step = sim.step
 
         def step(t_stop):
             n = real_step(t_stop)
-            if sim.steps == self.after:
-                self.fault(sim)
+            if sim.steps == after_steps:
+                fault(sim)
             return n
 
         sim.step = step
         return sim
+
+    return replace(entry, build=build)
 
 
 def nan_density(sim):
@@ -153,8 +150,7 @@ def test_forced_blow_up_stops_real_run(tmp_path, capsys, solver, fault, words):
     case, overrides, until = CASES[solver]
     spec = load_case(case, overrides)
     out = tmp_path / "r"
-    code = run_case(FaultyModule(solver, fault, 3), spec, solver, out, until=until,
-                    quiet=True)
+    code = run_case(FaultyModule(solver, fault, 3), spec, out, until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1
     for w in words:
@@ -172,8 +168,8 @@ def test_forced_blow_up_stops_real_run(tmp_path, capsys, solver, fault, words):
 def test_poisson_failure_stops_grid_run(tmp_path, capsys):
     case, overrides, until = CASES["grid"]
     spec = load_case(case, overrides)
-    code = run_case(module("grid"), spec, "grid", tmp_path / "r", until=until, quiet=True,
-                    petsc_options="-ksp_max_it 1 -ksp_rtol 1e-14")
+    code = run_case(module("grid"), spec, tmp_path / "r", until=until, quiet=True,
+                    options={"petsc_options": "-ksp_max_it 1 -ksp_rtol 1e-14"})
     err = capsys.readouterr().err
     assert code == 1 and "Poisson solve" in err and "diverged" in err.lower(), err
 
@@ -181,34 +177,39 @@ def test_poisson_failure_stops_grid_run(tmp_path, capsys):
 def test_time_step_floor_stops_grid_run(tmp_path, capsys):
     case, overrides, until = CASES["grid"]
     spec = load_case(case, [*overrides, "time.dt_floor=0.05"])
-    code = run_case(module("grid"), spec, "grid", tmp_path / "r", until=until, quiet=True)
+    code = run_case(module("grid"), spec, tmp_path / "r", until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1 and "time step" in err and "below the floor" in err, err
 
 
-def test_stop_at_rho_crit(tmp_path):
+def test_stop_at_guard_sph(tmp_path):
     """N = 2000: rho_crit = 2.7e-17 is passed long before 1.3 t_ff; the run ends there."""
     spec = load_case("bb93", ["sph.n_particles=2000", "output.every=0.05",
                               "output.snapshot_every=0.5"])
     stream = __import__("io").StringIO()
     out = tmp_path / "r"
-    assert run_case(module("sph"), spec, "sph", out, until=1.3, stop_at_rho_crit=True,
+    assert run_case(module("sph"), spec, out, until=1.3, stop_at_guard=True,
                     stream=stream) == 0
     text = stream.getvalue()
-    assert "passed rho_crit" in text and "mass fraction above rho_crit" in text
+    assert "resolution guard broken" in text and "rho_max / rho_crit = " in text
+    assert "mass fraction above rho_crit" in text
     ds = series(out)
     rc = ds.attrs["rho_crit"]
     assert ds["t_tff"].values[-1] < 1.3
     assert ds["rho_max"].values[-1] > rc >= ds["rho_max"].values[-2]
     import json
     st = json.loads((out / "status.json").read_text())
-    assert st["state"] == "complete" and "stopped at rho_crit" in st["message"]
+    assert st["state"] == "complete" and "stopped at the resolution guard" in st["message"]
+    # the guard in the series: above 1 in the last row only
+    g = ds["guard_ratio"].values
+    assert g[-1] > 1 >= g[-2]
+    np.testing.assert_allclose(g, ds["rho_max"].values / rc, rtol=1e-12)
 
 
 def test_time_step_floor_stops_sph_run(tmp_path, capsys):
     case, overrides, until = CASES["sph"]
     spec = load_case(case, [*overrides, "time.dt_floor=0.05"])
-    code = run_case(module("sph"), spec, "sph", tmp_path / "r", until=until, quiet=True)
+    code = run_case(module("sph"), spec, tmp_path / "r", until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1 and "time step at particle" in err and "below the floor" in err, err
 
@@ -217,7 +218,7 @@ def test_too_few_bins_stops_sph_run(tmp_path, capsys):
     """A particle needing a step shorter than the shortest bin is an error, not a clip."""
     case, overrides, until = CASES["sph"]
     spec = load_case(case, [*overrides, "sph.max_bins=1"])
-    code = run_case(module("sph"), spec, "sph", tmp_path / "r", until=until, quiet=True)
+    code = run_case(module("sph"), spec, tmp_path / "r", until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1 and "shortest block step" in err, err
 
@@ -229,7 +230,7 @@ def infinite_density(sim):
 def test_infinite_density_stops_grid_run(tmp_path, capsys):
     case, overrides, until = CASES["grid"]
     code = run_case(FaultyModule("grid", infinite_density, 2), load_case(case, overrides),
-                    "grid", tmp_path / "r", until=until, quiet=True)
+                    tmp_path / "r", until=until, quiet=True)
     err = capsys.readouterr().err
     assert code == 1 and "density at level 0 cell (6, 7, 3)" in err and "inf" in err, err
 
@@ -240,9 +241,11 @@ def test_grid_jeans_guard_reports_to_the_user(tmp_path):
     spec = load_case("bb93", ["grid.levels=0", "grid.base_cells=32", "grid.heating=false",
                               "grid.heating_eta=0.1", "output.every=0.02"])
     stream = __import__("io").StringIO()
-    assert run_case(module("grid"), spec, "grid", tmp_path / "r", until=0.04,
-                    stream=stream) == 0
+    assert run_case(module("grid"), spec, tmp_path / "r", until=0.04, stream=stream) == 0
     log = (tmp_path / "r" / "run.log").read_text()
     for text in (stream.getvalue(), log):
-        assert "Jeans number J = 0.112 > eta_p = 0.10" in text and "on level 0" in text
+        assert "resolution guard broken" in text and "J / eta_p = 1.1" in text
+        assert "J = 0.112 > eta_p = 0.10 without heating on level 0" in text
+    g = series(tmp_path / "r")["guard_ratio"].values
+    np.testing.assert_allclose(g[0], 1.12, atol=0.006)
     assert "gravity step 1: L0: cg/mg its=" in log

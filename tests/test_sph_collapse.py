@@ -8,9 +8,9 @@ within 5% up to rho_cen = 100 rho0 (t = 0.954 t_ff).
 
 
 import pytest
+from analytic import free_fall_density_ratio
 
 from cases.derived import free_fall_time, rho0
-from cases.reference import free_fall_density_ratio
 from cases.spec import load_case
 from sph import build_solver
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from cases.derived import cloud_mass, critical_density
-from cases.driver import run_simulation
 from cases.runfolder import RunWriter, read_run, validate_run
 from cases.spec import load_case
+from runner.loop import run_simulation
 from sph import build_solver
 from sph.snapshot import DATASET_UNITS, read_snapshot
 

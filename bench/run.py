@@ -8,13 +8,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from cases.solver import SolverEntry
 from cases.spec import CaseSpec
+from runner.session import run_case
 
-from .runner import run_case
 
-
-def bench_run(module, spec: CaseSpec, solver: str, until: float | None) -> dict:
-    """Run ``solver`` on ``spec`` to ``until`` [t_ff] in a scratch folder and time it.
+def bench_run(entry: SolverEntry, spec: CaseSpec, until: float | None) -> dict:
+    """Run ``entry``'s solver on ``spec`` to ``until`` [t_ff] in a scratch folder and time it.
 
     Returns wall_s (the run's own wall time, set-up and compilation excluded),
     setup_s (initial conditions and compilation), cpu_s, steps,
@@ -23,16 +23,17 @@ def bench_run(module, spec: CaseSpec, solver: str, until: float | None) -> dict:
     with tempfile.TemporaryDirectory(prefix="sphgrid-bench-") as tmp:
         out = Path(tmp) / "run"
         t0 = time.perf_counter()
-        code = run_case(module, spec, solver, out, until=until, quiet=True)
+        code = run_case(entry, spec, out, until=until, quiet=True)
         total = time.perf_counter() - t0
         status = json.loads((out / "status.json").read_text())
         import xarray as xr
 
         with xr.open_dataset(out / "series.nc", engine="h5netcdf") as ds:
             wall = float(ds["wall_s"].values[-1])
-    n = spec.sph.n_particles if solver == "sph" else None
+            resolution = str(ds.attrs.get("resolution", ""))
     summary = {
-        "case": spec.name, "solver": solver, "exit_status": code,
+        "case": spec.name, "solver": entry.name, "exit_status": code,
+        "resolution": resolution, entry.axis.key.split(".")[-1]: spec.flat()[entry.axis.key],
         "t_tff": status["t_tff"], "wall_s": wall, "setup_s": status.get("setup_s"),
         "total_s": total, "cpu_s": status.get("cpu_s"), "steps": status.get("steps"),
         "peak_rss_mb": status.get("peak_rss_mb"),
@@ -40,6 +41,4 @@ def bench_run(module, spec: CaseSpec, solver: str, until: float | None) -> dict:
     }
     updates = status.get("updates")
     summary["updates_per_second"] = updates / wall if updates and wall > 0 else None
-    if n is not None:
-        summary["n_particles"] = n
     return summary

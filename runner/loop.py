@@ -1,8 +1,9 @@
-"""The solver protocol and the run loop every solver uses.
+"""The run loop every solver uses.
 
-A solver is built from a spec and then driven by :func:`run_simulation`, which
-owns output cadence, the series, snapshots, progress lines and the run status.
-Solvers never write series rows themselves; they only answer the protocol.
+A solver (:class:`cases.solver.Solver`) is driven by :func:`run_simulation`, which
+owns output cadence, the series, snapshots, checkpoints, progress lines, the
+resolution guard's report and the run status.  Solvers never write series rows
+themselves; they only answer the interface.
 """
 
 from __future__ import annotations
@@ -12,49 +13,16 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Protocol, TextIO
+from typing import Any, TextIO
 
-from .checkpoint import state_nbytes, write_checkpoint
-from .runfolder import RunWriter, ensure_space, storage_error
-from .spec import CaseSpec
+from cases.checkpoint import write_checkpoint
+from cases.errors import NumericalFailure
+from cases.runfolder import RunWriter, ensure_space, storage_error
+from cases.solver import Solver, SolverEntry
+from cases.spec import CaseSpec
 
 #: Seconds of wall time between progress lines.
 PROGRESS_INTERVAL_S = 10.0
-
-
-class Solver(Protocol):
-    """What :func:`run_simulation` needs from a solver.
-
-    Attributes: ``name`` ('sph' | 'grid'), ``t`` (current time [s]),
-    ``steps`` (steps taken), ``unit`` (what an update counts: 'particles' or 'cells').
-    """
-
-    name: str
-    t: float
-    steps: int
-    unit: str
-
-    def resolution(self) -> str:
-        """A short label of the resolution, e.g. 'N=10000' or 'levels=2'."""
-
-    def series_attrs(self) -> dict[str, Any]:
-        """Extra attributes of series.nc (SPH: rho_crit)."""
-
-    def step(self, t_stop: float) -> int:
-        """Advance by one step, never beyond ``t_stop`` [s]; return element updates."""
-
-    def diagnostics(self) -> dict[str, float]:
-        """Current values of every series variable except t, t_tff and wall_s (cgs)."""
-
-    def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
-        """Write an HDF5 snapshot of the current state to ``path``."""
-
-    def progress(self) -> dict[str, Any]:
-        """Extra fields for the progress line (may be empty)."""
-
-    # Optional: checkpoint_state() -> dict of arrays/scalars, restore_state(dict),
-    # events() -> list of messages to report (e.g. the grid's Jeans guard),
-    # rho_crit_report() -> where and how much mass is above rho_crit (SPH).
 
 
 def _fmt_duration(s: float) -> str:
@@ -108,28 +76,13 @@ class Progress:
         print("  ".join(p for p in parts if p), file=self.stream, flush=True)
 
 
-def output_times(spec: CaseSpec, t_end_tff: float, every_tff: float) -> list[float]:
+def output_times(t_end_tff: float, every_tff: float) -> list[float]:
     """Output times in t_ff units from 0 to t_end inclusive."""
     n = int(math.floor(t_end_tff / every_tff + 1e-9))
     times = [k * every_tff for k in range(n + 1)]
     if t_end_tff - times[-1] > 1e-9 * every_tff:
         times.append(t_end_tff)
     return times
-
-
-class NumericalFailure(RuntimeError):
-    """A solver state that cannot be continued (NaN, negative density, a time step
-    below its floor, a Poisson solve that did not converge).
-
-    Solvers raise it with what failed, where (index or position), the time [s]
-    and the step; the driver writes a diagnostic snapshot and stops the run.
-    """
-
-    def __init__(self, quantity: str, where: str, t: float, step: int, detail: str = ""):
-        self.quantity, self.where, self.t, self.step = quantity, where, t, step
-        self.detail = detail
-        super().__init__(f"{quantity} at {where}, t = {t:.6e} s, step {step}"
-                         + (f": {detail}" if detail else ""))
 
 
 class RunInterrupted(Exception):
@@ -180,58 +133,41 @@ def check_diagnostics(diag: dict[str, float], t: float, step: int) -> None:
             raise NumericalFailure(key, "diagnostics", t, step, f"non-positive value {v}")
 
 
-def check_step(solver, dt_floor: float) -> None:
-    """After a step: the solver's own state check and the time-step floor [s].
-
-    ``solver.check_state()`` (optional) raises :class:`NumericalFailure` for a NaN,
-    an infinite or a negative density, naming the element; ``solver.dt_min``
-    (optional) is the smallest time step the solver needs now [s].
-    """
-    if hasattr(solver, "check_state"):
-        solver.check_state()
-    dt_min = getattr(solver, "dt_min", None)
-    if dt_min is not None and dt_min < dt_floor:
-        where = solver.dt_min_where() if hasattr(solver, "dt_min_where") else "the solver"
-        raise NumericalFailure("time step", where, solver.t, solver.steps,
+def check_step(solver: Solver, dt_floor: float) -> None:
+    """After a step: the solver's own state check and the time-step floor [s]."""
+    solver.check_state()
+    dt_min = solver.dt_min
+    if dt_min < dt_floor:
+        raise NumericalFailure("time step", solver.dt_min_where(), solver.t, solver.steps,
                                f"dt = {dt_min:.3e} s is below the floor time.dt_floor = "
                                f"{dt_floor:.3e} s")
-
-
-def _snapshot_estimate(solver) -> int:
-    """Bytes a snapshot will take: the solver's own estimate, else its checkpoint state."""
-    if hasattr(solver, "snapshot_nbytes"):
-        return int(solver.snapshot_nbytes())
-    if hasattr(solver, "checkpoint_state"):
-        return state_nbytes(solver.checkpoint_state())
-    return 1 << 20
-
-
-def _supports_checkpoints(solver) -> bool:
-    return hasattr(solver, "checkpoint_state") and hasattr(solver, "restore_state")
 
 
 def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                    until_tff: float | None = None, stream: TextIO | None = sys.stdout,
                    progress_interval: float = PROGRESS_INTERVAL_S,
                    resume: dict[str, Any] | None = None,
-                   stop_at_rho_crit: bool = False) -> dict[str, Any]:
+                   stop_at_guard: bool = False, entry: SolverEntry | None = None,
+                   ) -> dict[str, Any]:
     """Drive ``solver`` to ``until_tff`` (default ``time.t_end``) writing into ``writer``.
 
-    Series rows at every ``output.every``, snapshots at every ``output.snapshot_every``
-    from ``output.snapshot_from`` on and at the end (in t_ff units, quoted), progress
+    Series rows at every ``output.every`` (the solver's diagnostics plus t, t_tff,
+    wall_s and ``guard_ratio``), snapshots at every ``output.snapshot_every`` from
+    ``output.snapshot_from`` on and at the end (in t_ff units, quoted), progress
     lines every ``progress_interval`` seconds, and checkpoints every
     ``output.checkpoint_every`` wall-clock minutes and every
-    ``output.checkpoint_every_tff``.  ``resume`` is the driver part of a checkpoint
-    whose solver state has already been restored.  SIGINT/SIGTERM write a
-    checkpoint and raise :class:`RunInterrupted`; a :class:`NumericalFailure`
-    writes ``failure.hdf5`` (the bad state) and propagates.  With
-    ``stop_at_rho_crit`` an SPH run ends when rho_max first passes rho_crit; any run
-    ends when rho_max passes ``time.rho_stop`` (when set).
+    ``output.checkpoint_every_tff``.  ``resume`` is the run-loop part of a checkpoint
+    whose solver state has already been restored.  The first step after which the
+    solver's resolution guard exceeds 1 is reported (run.log and the stream, with
+    ``entry.guard``'s description); with ``stop_at_guard`` the run ends there.  Any
+    run ends when rho_max passes ``time.rho_stop`` (when set).  SIGINT/SIGTERM write
+    a checkpoint and raise :class:`RunInterrupted`; a :class:`NumericalFailure`
+    writes ``failure.hdf5`` (the bad state) and propagates.
     Returns a summary dict (wall_s, steps, updates, t_tff, stopped).
     """
     t_unit = spec.time.t_ff_quoted
     t_end_tff = spec.time.t_end if until_tff is None else until_tff
-    outs = output_times(spec, t_end_tff, spec.output.every)
+    outs = output_times(t_end_tff, spec.output.every)
     snap_every = spec.output.snapshot_every
     ck_wall = spec.output.checkpoint_every * 60.0
     ck_tff = spec.output.checkpoint_every_tff
@@ -249,9 +185,11 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
     start = time.perf_counter()
     last_ck_wall = start
     next_ck_tff = (math.floor(solver.t / t_unit / ck_tff + 1e-9) + 1) * ck_tff
-    rho_crit = solver.series_attrs().get("rho_crit") if solver.name == "sph" else None
-    crit_passed = bool(resume.get("rho_crit_passed", False)) if resume else False
-    can_ck = _supports_checkpoints(solver)
+    # checkpoints written before the guard had its name carry 'rho_crit_passed'
+    guard_broken = bool(resume.get("guard_broken", resume.get("rho_crit_passed", False))) \
+        if resume else False
+    guard = entry.guard if entry is not None else None
+    can_ck = solver.supports_checkpoints
     dt_floor = spec.time.dt_floor * t_unit
     rho_stop = spec.time.rho_stop
     if not can_ck:
@@ -267,7 +205,7 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
         writer.flush()  # the series on disk must reach the checkpoint's time
         driver = {"t": solver.t, "steps": solver.steps, "wall_s": elapsed(),
                   "snap_index": snap_index, "next_snap": next_snap, "next_output": next_output,
-                  "checkpoint_index": ck_index, "rho_crit_passed": crit_passed,
+                  "checkpoint_index": ck_index, "guard_broken": guard_broken,
                   "case": spec.name}
         path = write_checkpoint(writer.path, ck_index, driver, solver.checkpoint_state())
         writer.log(f"checkpoint {path.name} at t/t_ff = {solver.t / t_unit:.4f}")
@@ -281,8 +219,23 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
             print(msg, file=stream, flush=True)
 
     def drain_events() -> None:
-        for event in (solver.events() if hasattr(solver, "events") else ()):
+        for event in solver.events():
             say(f"{solver.name}: {event}")
+
+    def check_guard() -> bool:
+        """Report the first crossing of the resolution guard; True when the run stops."""
+        nonlocal guard_broken
+        ratio = solver.guard_ratio()
+        if guard_broken or not ratio > 1.0:
+            return False
+        guard_broken = True
+        where = solver.guard_where()
+        what = (f"{guard.ratio} = {ratio:.3f} > 1" if guard is not None
+                else f"resolution guard = {ratio:.3f} > 1")
+        say(f"{solver.name}: resolution guard broken at t/t_ff = {solver.t / t_unit:.4f} "
+            f"(step {solver.steps}): {what}{'; ' + where if where else ''}"
+            + (f": {guard.meaning} ({guard.reference})" if guard is not None else ""))
+        return stop_at_guard
 
     writer.log(f"{'resume' if resume else 'start'} {solver.name} {solver.resolution()} "
                f"at t/t_ff = {solver.t / t_unit:.4f} to t/t_ff = {t_end_tff}")
@@ -297,22 +250,13 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                         raise RunInterrupted(flag.signum, path)
                     prog.add(solver.step(t_target))
                     check_step(solver, dt_floor)
-                    rho_now = getattr(solver, "rho_max", None)
+                    rho_now = solver.rho_max
                     prog.maybe_print(solver.t, solver.steps, rho_now, solver.progress())
                     drain_events()
-                    if rho_crit is not None and not crit_passed and rho_now is not None \
-                            and rho_now > rho_crit:
-                        crit_passed = True
-                        info = solver.rho_crit_report() if hasattr(
-                            solver, "rho_crit_report") else ""
-                        say(f"{solver.name}: rho_max = {rho_now:.3e} passed rho_crit = "
-                            f"{rho_crit:.3e} at t/t_ff = {solver.t / t_unit:.4f} (step "
-                            f"{solver.steps}){'; ' + info if info else ''}: the Jeans mass is "
-                            "no longer resolved (Bate & Burkert 1997, eq. 7)")
-                        if stop_at_rho_crit:
-                            stopped = "stopped at rho_crit (--stop-at-rho-crit)"
-                            break
-                    if rho_stop > 0 and rho_now is not None and rho_now > rho_stop:
+                    if check_guard():
+                        stopped = "stopped at the resolution guard (--stop-at-guard)"
+                        break
+                    if rho_stop > 0 and rho_now > rho_stop:
                         stopped = f"stopped at rho_max > time.rho_stop = {rho_stop:.3g} g/cm^3"
                         say(f"{solver.name}: rho_max = {rho_now:.3e} passed time.rho_stop at "
                             f"t/t_ff = {solver.t / t_unit:.4f}: the run ends here")
@@ -322,12 +266,15 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                 check_diagnostics(diag, solver.t, solver.steps)
                 row = {"t": solver.t, "t_tff": solver.t / t_unit, "wall_s": elapsed()}
                 row.update(diag)
+                row["guard_ratio"] = solver.guard_ratio()
+                if check_guard() and not stopped:
+                    stopped = "stopped at the resolution guard (--stop-at-guard)"
                 writer.append(row)
                 t_out = solver.t / t_unit
                 if stopped or t_out >= next_snap - 1e-9 or k == len(outs) - 1:
                     attrs = {"index": snap_index, "t": solver.t, "t_tff": t_out}
                     snap = writer.snapshot_path(snap_index)
-                    ensure_space(snap.parent, _snapshot_estimate(solver), snap.name)
+                    ensure_space(snap.parent, solver.snapshot_nbytes(), snap.name)
                     try:
                         solver.write_snapshot(snap, attrs)
                     except (OSError, RuntimeError) as exc:

@@ -17,8 +17,7 @@ import numpy as np
 
 from cases.ic_particles import Particles, make_particles
 from cases.spec import load_case
-
-from .simulation import SphSolver
+from sph.simulation import SphSolver
 
 #: Default number of particles.
 DEFAULT_N = 80000

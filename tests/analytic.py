@@ -1,4 +1,4 @@
-"""Analytic reference solutions that cases carry for verification."""
+"""Analytic reference solutions the tests verify the solvers against."""
 
 from __future__ import annotations
 

@@ -19,9 +19,8 @@ from scipy.special import erf
 from cases.geometry import LevelGeometry, level_geometries
 from cases.spec import load_case
 from cases.units import M_SUN, G
-
-from .poisson_fft import laplacian_matrix, solve_scipy_cg
-from .poisson_kernels import poisson_rhs
+from grid.poisson_fft import laplacian_matrix, solve_scipy_cg
+from grid.poisson_kernels import poisson_rhs
 
 
 def cell_centres(geometry: LevelGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,7 +146,7 @@ def _rel_error(phi: np.ndarray, exact: np.ndarray) -> float:
 
 def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
     """Time one cold multigrid solve of a uniform sphere and the scipy CG reference."""
-    from .poisson import NestedPoisson
+    from grid.poisson import NestedPoisson
 
     rho = nested_density(geometries, lambda g: uniform_sphere_density(g, radius, mass))
     start = time.perf_counter()

@@ -33,11 +33,10 @@ from cases.derived import cloud_mass
 from cases.ic_particles import make_particles
 from cases.spec import load_case
 from cases.units import G
-
-from .gravity import DEFAULT_THETA, direct_gravity, tree_gravity
-from .neighbours import gather_neighbours
-from .softening import FORM_KERNEL_H
-from .tree import build_tree
+from sph.gravity import DEFAULT_THETA, direct_gravity, tree_gravity
+from sph.neighbours import gather_neighbours
+from sph.softening import FORM_KERNEL_H
+from sph.tree import build_tree
 
 #: Opening angles tried for pytreegrav, largest (fastest) first.
 PEER_THETAS = (0.7, 0.65, 0.6, 0.55, 0.5, 0.475, 0.45, 0.425, 0.4, 0.35, 0.3, 0.25)

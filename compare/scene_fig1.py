@@ -31,8 +31,7 @@ import xarray as xr
 
 from cases.spec import load_case
 from cases.units import G
-
-from .softening import kernel_force, plummer_force
+from sph.softening import kernel_force, plummer_force
 
 #: Softening lengths of the scene in units of h (paper: eps = h/2, h, 2h).
 EPS_OVER_H = (0.5, 1.0, 2.0)

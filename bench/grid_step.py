@@ -15,8 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from cases.spec import load_case
-
-from .simulation import build_solver
+from grid.simulation import build_solver
 
 #: Timed steps per measurement.
 STEPS = 5
@@ -76,7 +75,7 @@ def bench_grid(cells: int | None = None, steps: int = STEPS, nested_levels: int 
            "stencil_passes_per_step": ref / (updates / seconds),
            "poisson_fraction": None, "full_step": None}
     try:
-        from . import poisson  # noqa: F401
+        from grid import poisson  # noqa: F401
     except ImportError as exc:
         out["full_step_skipped"] = f"no gravity solver: {exc}"
         return out
