@@ -53,14 +53,22 @@ def test_the_registry_finds_the_entry_point(site, monkeypatch):
     assert "toy" not in registry.names()
 
 
-def test_toy_runs_compares_and_converges_from_the_command_line(site, tmp_path):
+@pytest.fixture(scope="module")
+def toy_run(site, tmp_path_factory):
+    """``sphgrid run bb93 --solver toy`` to 1.0 t_ff: the folder and the command's output."""
+    tmp = tmp_path_factory.mktemp("toy")
     r = sphgrid(site, "run", "bb93", "--solver", "toy", "--until", "1.0", "--set",
                 "output.every=0.05", "--set", "output.snapshot_every=0.25", "--out",
-                str(tmp_path / "toy"), cwd=tmp_path)
+                str(tmp / "toy"), cwd=tmp)
     assert r.returncode == 0, r.stderr
+    return tmp / "toy", r
+
+
+def test_toy_runs_compares_and_converges_from_the_command_line(site, toy_run, tmp_path):
+    folder, r = toy_run
     # the guard: rho_max = 1e-18 exp(t/t_ff) passes 1e-15 at t = ln(1000) t_ff = 6.9: never
     # here; to 1.0 t_ff the ratio is exp(t / t_ff) / 1000
-    with xr.open_dataset(tmp_path / "toy" / "series.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(folder / "series.nc", engine="h5netcdf") as ds:
         np.testing.assert_allclose(ds["guard_ratio"].values,
                                    np.exp(ds["t_tff"].values * 1.0) / 1000.0, rtol=1e-3)
         assert ds.attrs["guard"] == "rho_max / toy_limit"
@@ -77,7 +85,7 @@ def test_toy_runs_compares_and_converges_from_the_command_line(site, tmp_path):
     st = json.loads((tmp_path / "toy-long" / "status.json").read_text())
     assert "stopped at the resolution guard" in st["message"]
 
-    r = sphgrid(site, "compare", str(tmp_path / "toy"), str(tmp_path / "toy-long"), "--out",
+    r = sphgrid(site, "compare", str(folder), str(tmp_path / "toy-long"), "--out",
                 str(tmp_path / "cmp"), "--json", "--fragment-times", "0.5,1.0",
                 "--slice-times", "0.5,1.0", "--threshold", "5e-19", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -98,7 +106,7 @@ def test_toy_runs_compares_and_converges_from_the_command_line(site, tmp_path):
     assert "toy n=200" in (tmp_path / "study" / "convergence.txt").read_text()
 
 
-def test_claims_machinery_reads_a_third_method(site, tmp_path, monkeypatch):
+def test_claims_machinery_reads_a_third_method(site, toy_run, monkeypatch):
     """The claims' building blocks (series crossings, fragments in snapshots, the guard)
     work on a toy run folder through the registry."""
     from cases import registry
@@ -113,11 +121,7 @@ def test_claims_machinery_reads_a_third_method(site, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(TESTS))
     registry.reload()
     try:
-        r = sphgrid(site, "run", "bb93", "--solver", "toy", "--until", "1.0", "--set",
-                    "output.every=0.1", "--set", "output.snapshot_every=0.5", "--out",
-                    str(tmp_path / "toy"), cwd=tmp_path)
-        assert r.returncode == 0, r.stderr
-        run = read_run(tmp_path / "toy")
+        run = read_run(toy_run[0])
         assert guard_broken_at(run) is None
         # at the claims' default threshold (1e-15) the toy (2.7e-18) holds no fragment; at
         # 5e-19 (a peak 5.4 times above it) it is one
