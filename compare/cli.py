@@ -16,6 +16,8 @@ from pathlib import Path
 from cases.derived import derive, plan
 from cases.runfolder import RunFolderError
 from cases.spec import SpecError, all_keys, builtin_cases, key_doc, load_case
+from runner.executors import add_executor_options, executor_from_args
+from runner.slurm_config import ExecutorConfigError
 
 EXIT_USER = 2
 
@@ -160,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs at a time, each in its own process (default 1)")
     s.add_argument("--out", type=Path, default=None,
                    help="study folder (default runs/converge-CASE)")
+    add_executor_options(s)
 
     s = sub.add_parser("reproduce", help="a published comparison: its runs, figures and "
                        "claims")
@@ -172,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs at a time, each in its own process (default 1)")
     s.add_argument("--out", type=Path, default=None,
                    help="results folder (default runs/bb97, or runs/bb97-quick)")
+    add_executor_options(s)
 
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
@@ -377,7 +381,7 @@ def cmd_converge(args) -> int:
     until = args.until if args.until is not None else spec.time.t_end
     out = args.out if args.out is not None else Path("runs") / f"converge-{spec.name}"
     return converge(args.case, args.overrides, list(args.sph_n), list(args.grid_levels), until,
-                    args.workers, out)
+                    args.workers, out, executor=executor_from_args(args))
 
 
 def cmd_reproduce(args) -> int:
@@ -390,7 +394,8 @@ def cmd_reproduce(args) -> int:
     out = args.out if args.out is not None else Path("runs") / (
         f"{args.paper}-quick" if args.quick else args.paper)
     command = "sphgrid " + " ".join(sys.argv[1:]) if sys.argv else "sphgrid reproduce"
-    return reproduce(figures, args.quick, args.workers, out, command=command)
+    return reproduce(figures, args.quick, args.workers, out, command=command,
+                     executor=executor_from_args(args))
 
 
 def cmd_scene(args) -> int:
@@ -412,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UserError, SpecError, RunFolderError) as exc:
+    except (UserError, SpecError, RunFolderError, ExecutorConfigError) as exc:
         print(f"sphgrid: error: {exc}", file=sys.stderr)
         return EXIT_USER
     except KeyboardInterrupt:

@@ -14,9 +14,7 @@ import json
 import math
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -109,33 +107,23 @@ def _run_job(case: str, job: Job, until: float | None, threads: int) -> tuple[st
 
 
 def run_study(case: str, jobs: list[Job], until: float | None, workers: int,
-              stream=sys.stdout, tag: str = "converge") -> dict[str, int]:
+              stream=sys.stdout, tag: str = "converge", executor=None) -> dict[str, int]:
     """Run every job that is not complete, ``workers`` at a time; exit status per job.
 
-    ``until`` [t_ff] applies to every job; ``None`` runs each to its spec's end."""
+    ``until`` [t_ff] applies to every job; ``None`` runs each to its spec's end.
+    ``executor`` (:mod:`runner.executors`) says where the runs go; default local
+    worker processes."""
     todo = [j for j in jobs if not job_done(j, until)]
     for j in jobs:
         if j not in todo:
             print(f"{tag}: {j.solver} {j.label}: complete, skipped", file=stream)
-    threads = max(1, (os.cpu_count() or 1) // max(workers, 1))
-    results = {}
     if not todo:
-        return results
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(_run_job, case, j, until, threads): j for j in todo}
-        for j in todo:
-            print(f"{tag}: {j.solver} {j.label}: queued -> {j.folder}", file=stream)
-        for fut in as_completed(futures):
-            j = futures[fut]
-            try:
-                label, code = fut.result()
-            except Exception as exc:  # a worker that died is reported, the study goes on
-                label, code = j.label, 1
-                print(f"{tag}: {j.solver} {j.label}: failed ({exc})", file=stream)
-            results[f"{j.solver} {label}"] = code
-            print(f"{tag}: {j.solver} {label}: finished with status {code}", file=stream,
-                  flush=True)
-    return results
+        return {}
+    if executor is None:
+        from runner.executors import LocalExecutor
+
+        executor = LocalExecutor(workers)
+    return executor.run(case, todo, until, stream, tag)
 
 
 def _resolution_value(run: Run) -> float:
@@ -302,7 +290,7 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
 
 
 def converge(case: str, overrides: list[str], sph_n: list[int], grid_levels: list[int],
-             until: float, workers: int, out: Path, stream=sys.stdout) -> int:
+             until: float, workers: int, out: Path, stream=sys.stdout, executor=None) -> int:
     """The whole study: run, tabulate, chart.  Returns 0 if every run completed."""
     spec: CaseSpec = load_case(case, overrides)  # validates before anything starts
     for n in sph_n:
@@ -311,7 +299,7 @@ def converge(case: str, overrides: list[str], sph_n: list[int], grid_levels: lis
         spec.replace(**{"grid.levels": lev})
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(overrides, sph_n, grid_levels, out)
-    results = run_study(case, jobs, until, workers, stream)
+    results = run_study(case, jobs, until, workers, stream, executor=executor)
     runs = [read_run(j.folder) for j in jobs if (j.folder / "series.nc").exists()]
     if not runs:
         print("converge: no run produced a series", file=stream)

@@ -105,7 +105,7 @@ def draw(figures: list[str], defs: dict[str, RunDef], runs: dict[str, Run], out:
 
 
 def reproduce(figures: list[str], quick: bool, workers: int, out: Path,
-              stream=None, command: str = "") -> int:
+              stream=None, command: str = "", executor=None) -> int:
     """Run, draw and measure; 0 when every needed run completed."""
     stream = stream if stream is not None else sys.stdout
     t0 = time.perf_counter()
@@ -116,7 +116,7 @@ def reproduce(figures: list[str], quick: bool, workers: int, out: Path,
         print(f"reproduce: {d.name:18s} {d.case} {d.solver} {' '.join(d.overrides)}",
               file=stream)
     results = run_study(defs[0].case if defs else "bb93", jobs, None, workers, stream,
-                        tag="reproduce") if jobs else {}
+                        tag="reproduce", executor=executor) if jobs else {}
     runs = load_runs(defs, out)
     series = out / "series"
     series.mkdir(exist_ok=True)

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # One-step set-up of a development environment for sphgrid:
-#   1. BLAS/LAPACK headers from Debian (needed to build PETSc) when missing;
+#   1. BLAS/LAPACK headers from Debian (needed to build PETSc) when missing, and, as root,
+#      slurm-wlm and munge (the single-node Slurm of tests/test_slurm_study.py);
 #   2. a virtual environment in .venv;
 #   3. PETSc and petsc4py built once into the wheel cache .cache/wheels;
-#   4. `pip install -e .[test]` from that cache.
+#   4. `pip install -e .[test,bench,slurm]` from that cache.
 # A second run finds everything in place and takes seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,6 +30,22 @@ if [ ${#need_pkgs[@]} -gt 0 ]; then
     echo "setup: installing ${need_pkgs[*]}"
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_pkgs[@]}" >/dev/null
+fi
+
+# The Slurm test starts its own single-node cluster from these packages (skipped without).
+slurm_pkgs=()
+for p in slurm-wlm munge; do
+    dpkg -s "$p" >/dev/null 2>&1 || slurm_pkgs+=("$p")
+done
+if [ ${#slurm_pkgs[@]} -gt 0 ]; then
+    if [ "$(id -u)" -eq 0 ]; then
+        echo "setup: installing ${slurm_pkgs[*]} (the test Slurm cluster)"
+        [ ${#need_pkgs[@]} -gt 0 ] || apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${slurm_pkgs[@]}" >/dev/null
+    else
+        echo "setup: note: the Slurm test is skipped without ${slurm_pkgs[*]}" \
+             "(as root: apt-get install -y ${slurm_pkgs[*]})" >&2
+    fi
 fi
 
 if [ ! -x .venv/bin/python ]; then
@@ -64,6 +81,6 @@ if ! have_wheels "$WHEELS"; then
 fi
 
 "$VPY" -m pip install -q "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl "$WHEELS"/petsc4py-"$PETSC_VERSION"-*.whl
-"$VPY" -m pip install -q -e ".[test,bench]"
+"$VPY" -m pip install -q -e ".[test,bench,slurm]"
 cat pyproject.toml tools/setup.sh | sha256sum | cut -d' ' -f1 > "$STAMP"
 echo "setup: done ($("$VPY" -c 'import petsc4py, numba, numpy; print("petsc4py", petsc4py.__version__, "numba", numba.__version__, "numpy", numpy.__version__)'))"
