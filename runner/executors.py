@@ -116,6 +116,19 @@ def queue_states(job_ids: list[str]) -> dict[str, str] | None:
     return {j: states.get(j, GONE) for j in job_ids}
 
 
+def _same_run(sj, case: str, job, until: float | None) -> bool:
+    """Whether the queued submitit job ``sj`` runs ``job`` of ``case`` to ``until``."""
+    try:
+        run = sj.submission().function
+    except Exception:  # no readable submission: not ours to pick up
+        return False
+    mine = getattr(run, "job", None)
+    return (mine is not None and run.case == case and run.until == until
+            and (mine.solver, tuple(mine.overrides), mine.case)
+            == (job.solver, tuple(job.overrides), job.case)
+            and Path(mine.folder).resolve() == Path(job.folder).resolve())
+
+
 class _Book:
     """``<study>/slurm/jobs.json``: the Slurm job of every run, across sessions."""
 
@@ -206,11 +219,18 @@ class SlurmExecutor:
         for j in jobs:
             rec = book.get(key_of(j))
             st = known.get(rec["job_id"]) if rec else None
+            sj = None
             if st is not None and st not in TERMINAL_STATES and st != GONE:
                 sj = submitit.SlurmJob(folder=folder / "%j", job_id=rec["job_id"])
-                print(f"{tag}: {key_of(j)}: picked up Slurm job {sj.job_id} ({st}) -> "
-                      f"{j.folder}", file=stream, flush=True)
-            else:
+                if _same_run(sj, case, j, until):
+                    print(f"{tag}: {key_of(j)}: picked up Slurm job {sj.job_id} ({st}) -> "
+                          f"{j.folder}", file=stream, flush=True)
+                else:  # queued by a study with other settings: replaced
+                    subprocess.run(["scancel", sj.job_id], capture_output=True)
+                    print(f"{tag}: {key_of(j)}: Slurm job {sj.job_id} was for other settings; "
+                          "cancelled", file=stream, flush=True)
+                    sj = None
+            if sj is None:
                 sj, _ = submit(j)
                 print(f"{tag}: {key_of(j)}: submitted as Slurm job {sj.job_id} -> {j.folder}",
                       file=stream, flush=True)
@@ -224,10 +244,15 @@ class SlurmExecutor:
             del live[key]
             print(f"{tag}: {key}: finished with status {code} ({why})", file=stream, flush=True)
 
+        silent_queue = False
         try:
             while live:
                 time.sleep(cfg.poll_interval_s)
                 states = queue_states([sj.job_id for _, sj in live.values()])
+                if states is None and not silent_queue:
+                    silent_queue = True
+                    print(f"{tag}: squeue does not answer; still trying", file=stream,
+                          flush=True)
                 for key, (j, sj) in list(live.items()):
                     if sj.paths.result_pickle.exists():
                         try:
