@@ -224,3 +224,25 @@ def test_study_through_slurm_with_a_cancelled_job(cluster, tmp_path):
     print(f"\nslurm study {t_slurm:.1f} s (scancel at {t_cancel - t_start:.1f} s, killed "
           f"at t/t_ff = {t_killed}, warned at t/t_ff = {t_warned}), local study "
           f"{t_local:.1f} s")
+
+
+def test_refusals_and_failures_through_slurm(cluster, tmp_path):
+    """sbatch's refusal is a user error (exit 2, Slurm's words); a run that fails by
+    itself is reported, not resubmitted (a rerun would fail the same way)."""
+    base = ["bb93", "--set", "grid.base_cells=16", "--set", "grid.sub_nx=16", "--set",
+            "grid.sub_ny=16", "--set", "grid.sub_nz=8", "--grid-levels", "0", "--until", "0.1",
+            "--executor", "slurm", "--poll-interval", "0.5", "--time-limit", "5"]
+    bad = Study([*base, "--out", str(tmp_path / "a"), "--partition", "nosuch"])
+    assert bad.wait() == 2
+    assert "sbatch refused the job of grid levels=0" in bad.text
+    assert "invalid partition" in bad.text.lower(), bad.text
+    # time.dt_floor above the first step's dt: the grid run stops at step 1 with status 1
+    failing = Study([*base, "--out", str(tmp_path / "b"), "--partition", cluster.partition,
+                     "--set", "time.dt_floor=0.05"])
+    assert failing.wait() == 1, failing.text
+    assert re.search(r"grid levels=0: finished with status 1 \(Slurm job \d+\)", failing.text)
+    assert "resubmitted" not in failing.text
+    book = json.loads((tmp_path / "b" / "slurm" / "jobs.json").read_text())
+    assert len(book["grid levels=0"]["jobs"]) == 1
+    st = json.loads((tmp_path / "b" / "grid-L0" / "status.json").read_text())
+    assert st["state"] == "failed" and "below the floor" in st["message"]
