@@ -129,6 +129,15 @@ def _same_run(sj, case: str, job, until: float | None) -> bool:
             and Path(mine.folder).resolve() == Path(job.folder).resolve())
 
 
+def _run_state(job) -> str | None:
+    """The state in the run folder's status.json (running, complete, failed,
+    interrupted), None without one."""
+    try:
+        return json.loads((Path(job.folder) / "status.json").read_text()).get("state")
+    except (OSError, ValueError):
+        return None
+
+
 class _Book:
     """``<study>/slurm/jobs.json``: the Slurm job of every run, across sessions."""
 
@@ -268,6 +277,8 @@ class SlurmExecutor:
                         continue
                     if job_done(j, until):
                         finish(key, 0, f"Slurm job {sj.job_id} {st}, the run is complete")
+                    elif _run_state(j) == "failed":  # its result is not visible yet
+                        finish(key, 1, f"Slurm job {sj.job_id} {st}, the run failed")
                     elif resubmitted[key] < cfg.max_resubmissions:
                         resubmitted[key] += 1
                         subprocess.run(["scancel", sj.job_id], capture_output=True)
