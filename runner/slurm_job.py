@@ -42,6 +42,8 @@ def job_threads(environ=None) -> int:
 def _run_in_child(case, job, until, threads) -> None:
     """The child process: the run, its exit status that of the run."""
     signal.signal(signal.SIGUSR2, signal.SIG_IGN)  # the time-limit warning is the parent's
+    # numba's pool is sized from this when first imported, and run.toml records it
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
     from compare.converge import _run_job
 
     _, code = _run_job(case, job, until, threads)

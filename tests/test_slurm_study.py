@@ -202,9 +202,11 @@ def test_study_through_slurm_with_a_cancelled_job(cluster, tmp_path):
     for name in RUNS:
         st = json.loads((out / name / "status.json").read_text())
         assert st["state"] == "complete" and st["t_tff"] >= float(UNTIL) - 1e-9, (name, st)
-    # threads follow the job's cores (one)
+    # threads follow the job's cores (one), not the machine's CPUs
     logs = "".join(p.read_text() for p in (out / "slurm").glob("*/*_log.out"))
-    assert "1 thread(s)" in logs and "thread(s)" in logs
+    assert set(re.findall(r"(\d+) thread\(s\)", logs)) == {"1"}, logs
+    for name in RUNS:
+        assert "threads = 1\n" in (out / name / "run.toml").read_text(), name
 
     # the same study on local processes, one thread per run
     t0 = time.time()
