@@ -17,6 +17,7 @@ from cases import registry
 from cases.derived import derive, plan
 from cases.errors import UserError
 from cases.spec import all_keys, builtin_cases, key_doc, load_case
+from runner.executors import add_executor_options, executor_from_args
 
 EXIT_USER = 2
 #: ``--solver`` value that runs every registered method ('both' is its older name).
@@ -180,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs at a time, each in its own process (default 1)")
     s.add_argument("--out", type=Path, default=None,
                    help="study folder (default runs/converge-CASE)")
+    add_executor_options(s)
 
     s = sub.add_parser("reproduce", help="a published comparison: its runs, figures and "
                        "claims")
@@ -192,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs at a time, each in its own process (default 1)")
     s.add_argument("--out", type=Path, default=None,
                    help="results folder (default runs/bb97, or runs/bb97-quick)")
+    add_executor_options(s)
 
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
@@ -382,7 +385,8 @@ def cmd_converge(args) -> int:
             spec.replace(**{registry.get(name).axis.key: v})
     until = args.until if args.until is not None else spec.time.t_end
     out = args.out if args.out is not None else Path("runs") / f"converge-{spec.name}"
-    return converge(args.case, args.overrides, resolutions, until, args.workers, out)
+    return converge(args.case, args.overrides, resolutions, until, args.workers, out,
+                    executor=executor_from_args(args))
 
 
 def cmd_reproduce(args) -> int:
@@ -395,7 +399,8 @@ def cmd_reproduce(args) -> int:
     out = args.out if args.out is not None else Path("runs") / (
         f"{args.paper}-quick" if args.quick else args.paper)
     command = "sphgrid " + " ".join(sys.argv[1:]) if sys.argv else "sphgrid reproduce"
-    return reproduce(figures, args.quick, args.workers, out, command=command)
+    return reproduce(figures, args.quick, args.workers, out, command=command,
+                     executor=executor_from_args(args))
 
 
 def cmd_scene(args) -> int:

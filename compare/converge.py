@@ -192,9 +192,11 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
 
 
 def converge(case: str, overrides: list[str], resolutions: dict[str, list[int]],
-             until: float, workers: int, out: Path, stream=sys.stdout) -> int:
+             until: float, workers: int, out: Path, stream=sys.stdout, executor=None) -> int:
     """The whole study: run, tabulate, chart.  ``resolutions`` maps a method's name to
-    the values of its resolution axis.  Returns 0 if every run completed."""
+    the values of its resolution axis; ``executor`` (:mod:`runner.executors`) says where
+    the runs go (default ``workers`` local processes).  Returns 0 if every run
+    completed."""
     spec: CaseSpec = load_case(case, overrides)  # validates before anything starts
     for name, values in resolutions.items():
         key = registry.get(name).axis.key
@@ -202,7 +204,7 @@ def converge(case: str, overrides: list[str], resolutions: dict[str, list[int]],
             spec.replace(**{key: v})
     out.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(overrides, resolutions, out)
-    results = run_study(case, jobs, until, workers, stream)
+    results = run_study(case, jobs, until, workers, stream, executor=executor)
     runs = [read_run(j.folder) for j in jobs if (j.folder / "series.nc").exists()]
     if not runs:
         print("converge: no run produced a series", file=stream)
