@@ -176,6 +176,24 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scene", help="scenes that need no simulation")
     s.add_argument("what", choices=("fig1",))
     s.add_argument("--out", type=Path, default=Path("results/fig1"))
+
+    s = sub.add_parser("export", help="a case's initial conditions in a peer code's format")
+    _add_case(s)
+    s.add_argument("--format", required=True,
+                   choices=("phantom", "athena++", "gadget-hdf5", "swift"))
+    s.add_argument("--out", type=Path, required=True, help="folder for the peer's start files")
+    s.add_argument("--until", type=_positive_float, default=None,
+                   help="end time in t_ff (default time.t_end)")
+
+    s = sub.add_parser("import", help="a peer code's snapshots as a run folder")
+    s.add_argument("format", metavar="FORMAT", help="phantom | athena++ | gadget-hdf5 | swift")
+    s.add_argument("paths", metavar="PATH", nargs="+", type=Path, help="the peer's snapshots")
+    s.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a case key of the case the peer ran")
+    s.add_argument("--case", dest="case", required=True, metavar="CASE",
+                   help="the case the peer ran (built-in name or TOML file)")
+    s.add_argument("--out", type=Path, required=True, help="the run folder to write")
+    s.add_argument("--force", action="store_true", help="replace an existing run folder")
     return p
 
 
@@ -402,9 +420,29 @@ def cmd_scene(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from interop.export import export_case
+
+    spec = load_case(args.case, args.overrides)
+    for path in export_case(spec, args.format, args.out, until=args.until):
+        print(path)
+    return 0
+
+
+def cmd_import(args) -> int:
+    from interop.importer import import_run
+
+    spec = load_case(args.case, args.overrides)
+    out = import_run(args.format, args.paths, spec, args.out, force=args.force,
+                     command=sys.argv)
+    print(out)
+    return 0
+
+
 COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,
             "run": cmd_run, "bench": cmd_bench, "compare": cmd_compare,
-            "converge": cmd_converge, "reproduce": cmd_reproduce, "scene": cmd_scene}
+            "converge": cmd_converge, "reproduce": cmd_reproduce, "scene": cmd_scene,
+            "export": cmd_export, "import": cmd_import}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,296 @@
+"""GADGET-family and SWIFT HDF5 snapshots: import and export of gas particles (h5py).
+
+Layouts (GADGET-2 user guide, Section 6.1 and its ``read_snapshot``/HDF5 I/O;
+GADGET-4 and GIZMO keep the same groups; AREPO's snapshots too, without
+smoothing lengths; SWIFT's snapshot documentation):
+
+- ``Header`` attributes ``NumPart_ThisFile``, ``NumPart_Total``, ``MassTable``,
+  ``Time``, ``BoxSize``, ``NumFilesPerSnapshot`` ...; gas in ``PartType0`` with
+  ``Coordinates``, ``Velocities``, ``Masses`` (or the ``MassTable`` entry),
+  ``ParticleIDs``, ``Density``, ``SmoothingLength``, ``InternalEnergy`` (GADGET);
+  ``Coordinates``, ``Velocities``, ``Masses``, ``ParticleIDs``, ``Densities``,
+  ``SmoothingLengths``, ``InternalEnergies`` (SWIFT);
+- units: GADGET's ``UnitLength_in_cm``, ``UnitMass_in_g``,
+  ``UnitVelocity_in_cm_per_s`` (in ``Header``, or GADGET-4's ``Parameters``);
+  SWIFT's ``Units`` group (``Unit length in cgs (U_L)``, ``Unit mass in cgs
+  (U_M)``, ``Unit time in cgs (U_t)``); a file without either is refused
+  (GADGET's built-in defaults are cosmological, not this case's);
+- smoothing length: GADGET-2/3/4 and GIZMO store the kernel's support radius
+  H (the kernel vanishes at r = H), i.e. sphgrid's 2h; SWIFT stores
+  h = H / gamma_K with gamma_K = 1.825742 for its cubic spline (Dehnen & Aly
+  2012, SWIFT's ``kernel_hydro.h``), so sphgrid's h = gamma_K h_SWIFT / 2;
+- origin: SWIFT and periodic GADGET runs keep particles in [0, BoxSize]; when
+  every coordinate lies in that range the box centre is taken as the cloud
+  centre (the export writes the cloud there), otherwise the file's origin.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from cases.derived import rho0
+from cases.ic_particles import make_particles
+from cases.spec import CaseSpec
+from cases.units import CodeUnits
+
+from .backends import Backend, ParticleSnapshot, register
+from .errors import PeerFileError, expected
+
+#: SWIFT's H/h for its kernels (3-D), by the name in ``HydroScheme/Kernel function``.
+SWIFT_KERNEL_GAMMA = {"Cubic spline (M4)": 1.825742, "Quartic spline (M5)": 2.018932,
+                      "Quintic spline (M6)": 2.195775, "Wendland C2": 1.936492,
+                      "Wendland C4": 2.207940, "Wendland C6": 2.449490}
+GADGET_UNITS = ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")
+SWIFT_UNITS = ("Unit length in cgs (U_L)", "Unit mass in cgs (U_M)", "Unit time in cgs (U_t)")
+
+
+def _scalar(v) -> float:
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    return float(a[0])
+
+
+def _open(path: Path) -> h5py.File:
+    try:
+        if not h5py.is_hdf5(path):
+            raise expected(path, "an HDF5 snapshot", "no HDF5 signature (truncated or foreign)")
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise expected(path, "a readable HDF5 snapshot", str(exc)) from None
+
+
+class _ParticleHDF5(Backend):
+    kind = "sph"
+    #: dataset names: coordinates, velocities, masses, ids, smoothing length
+    names: tuple[str, ...] = ()
+
+    def _is_swift(self, f: h5py.File) -> bool:
+        return "Units" in f and all(k in f["Units"].attrs for k in SWIFT_UNITS) and (
+            "SmoothingLengths" in f.get("PartType0", {}) or "Code" in f["Header"].attrs)
+
+    def guess_can_open(self, path: Path) -> bool:
+        if not h5py.is_hdf5(path):
+            return False
+        with h5py.File(path, "r") as f:
+            if "Header" not in f or "PartType0" not in f:
+                return False
+            return self._is_swift(f) == (self.name == "swift")
+
+    def units(self, path: Path, f: h5py.File) -> CodeUnits:
+        raise NotImplementedError
+
+    def support_over_h(self, f: h5py.File) -> float:
+        """Kernel support radius over the stored smoothing length."""
+        raise NotImplementedError
+
+    def open(self, path: Path, spec=None) -> ParticleSnapshot:
+        path = Path(path)
+        with _open(path) as f:
+            try:
+                return self._read(path, f)
+            except (KeyError, ValueError, TypeError) as exc:
+                raise expected(path, f"a {self.code} snapshot", f"{type(exc).__name__}: "
+                               f"{exc}") from None
+
+    def _read(self, path: Path, f: h5py.File) -> ParticleSnapshot:
+        if "Header" not in f or "PartType0" not in f:
+            raise expected(path, f"a {self.code} snapshot (groups Header and PartType0)",
+                           "groups " + ", ".join(f.keys()))
+        hd = f["Header"].attrs
+        nfiles = int(_scalar(hd.get("NumFilesPerSnapshot", 1)))
+        if nfiles != 1:
+            raise expected(path, "a snapshot in one file", f"NumFilesPerSnapshot = {nfiles}")
+        g = f["PartType0"]
+        c_name, v_name, m_name, id_name, h_name = self.names
+        for k in (c_name, v_name):
+            if k not in g:
+                raise expected(path, f"PartType0/{k}", "no such dataset")
+        u = self.units(path, f)
+        pos = g[c_name][()].astype(float)
+        n = pos.shape[0]
+        if m_name in g:
+            mass = g[m_name][()].astype(float)
+        else:
+            mass = np.full(n, float(np.asarray(hd["MassTable"])[0]))
+        vel = g[v_name][()].astype(float)
+        if vel.shape != pos.shape or mass.shape != (n,):
+            raise expected(path, f"{n} velocities and masses", f"{vel.shape}, {mass.shape}")
+        box = np.atleast_1d(np.asarray(hd.get("BoxSize", 0.0), dtype=float))
+        box = np.broadcast_to(box, (3,)) if box.size in (1, 3) else np.zeros(3)
+        shift = np.zeros(3)
+        if np.all(box > 0) and np.all(pos >= 0) and np.all(pos <= box):
+            shift = 0.5 * box
+        ids = (g[id_name][()].astype(np.int64) - 1) if id_name in g else np.arange(n)
+        h_peer = None
+        if h_name in g:
+            h_peer = g[h_name][()].astype(float) * self.support_over_h(f) / 2.0 * u.length
+        t = _scalar(hd.get("Time", 0.0)) * u.time
+        prov = {"code": self.code, "format": self.name, "file": str(path), "n_particles": n,
+                "units": {"length": u.length, "mass": u.mass, "time": u.time},
+                "origin_shift": (shift * u.length).tolist(),
+                "support_over_stored_h": self.support_over_h(f)}
+        for k in ("Code", "Git Revision", "Version"):
+            if k in hd:
+                v = hd[k]
+                prov[k.lower().replace(" ", "_")] = v.decode() if isinstance(v, bytes) else str(v)
+        return ParticleSnapshot(t=t, pos=(pos - shift) * u.length, vel=vel * u.velocity,
+                                mass=mass * u.mass, ids=ids, h_peer=h_peer, provenance=prov)
+
+
+class GadgetBackend(_ParticleHDF5):
+    """GADGET-2/3/4, GIZMO and AREPO HDF5 snapshots (gas: PartType0)."""
+
+    name = "gadget-hdf5"
+    code = "GADGET"
+    names = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "SmoothingLength")
+
+    def units(self, path: Path, f: h5py.File) -> CodeUnits:
+        for grp in ("Header", "Parameters"):
+            if grp in f and all(k in f[grp].attrs for k in GADGET_UNITS):
+                a = f[grp].attrs
+                length, mass, vel = (_scalar(a[k]) for k in GADGET_UNITS)
+                return _units(length, mass, length / vel)
+        raise expected(path, "unit attributes " + ", ".join(GADGET_UNITS) +
+                       " in Header or Parameters", "none")
+
+    def support_over_h(self, f: h5py.File) -> float:
+        return 1.0
+
+
+class SwiftBackend(_ParticleHDF5):
+    """SWIFT HDF5 snapshots (gas: PartType0, units in the Units group)."""
+
+    name = "swift"
+    code = "SWIFT"
+    names = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "SmoothingLengths")
+
+    def units(self, path: Path, f: h5py.File) -> CodeUnits:
+        if "Units" not in f or not all(k in f["Units"].attrs for k in SWIFT_UNITS):
+            raise expected(path, "a SWIFT Units group with " + ", ".join(SWIFT_UNITS), "none")
+        a = f["Units"].attrs
+        return _units(*(_scalar(a[k]) for k in SWIFT_UNITS))
+
+    def support_over_h(self, f: h5py.File) -> float:
+        name = "Cubic spline (M4)"
+        if "HydroScheme" in f and "Kernel function" in f["HydroScheme"].attrs:
+            v = f["HydroScheme"].attrs["Kernel function"]
+            name = v.decode() if isinstance(v, bytes) else str(v)
+        if name not in SWIFT_KERNEL_GAMMA:
+            raise PeerFileError(f"unknown SWIFT kernel {name!r}")
+        return SWIFT_KERNEL_GAMMA[name]
+
+
+def _units(length: float, mass: float, time: float) -> CodeUnits:
+    """CodeUnits-like triple: CodeUnits derives time from G, so carry the file's own."""
+    return _FileUnits(length, mass, time)
+
+
+class _FileUnits(CodeUnits):
+    """Units with an explicit time unit (a file's units need not have G = 1)."""
+
+    def __init__(self, length: float, mass: float, time: float):
+        object.__setattr__(self, "length", length)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "_time", time)
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+
+register(GadgetBackend())
+register(SwiftBackend())
+
+
+def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str,
+                          fmt: str) -> list[Path]:
+    """Initial conditions for GADGET-2/3/4 / GIZMO (``fmt = 'gadget-hdf5'``) or SWIFT.
+
+    Units: cgs (``UnitLength_in_cm = 1`` ...); the cloud at the centre of a box of
+    side ``grid.box`` R, coordinates in [0, BoxSize] (SWIFT requires it).  The
+    smoothing length in each code's convention (above) from sphgrid's uniform-
+    density h; the internal energy u = 3/2 c_s^2 (isothermal: the codes' EOS
+    sets the pressure from it, gamma = 5/3 and u chosen for c_s are equivalent
+    only at t = 0; an isothermal build is needed, see docs/peers.md).
+    """
+    from sph.density import h_factor
+
+    p = make_particles(spec)
+    n = p.n
+    hfact = h_factor(spec.sph.n_neigh)
+    h = hfact * (p.mass / rho0(spec)) ** (1.0 / 3.0)
+    box = spec.grid.box * spec.cloud.radius
+    pos = p.pos + 0.5 * box
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}_ic.hdf5"
+    swift = fmt == "swift"
+    with h5py.File(path, "w") as f:
+        hd = f.create_group("Header")
+        counts = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint32)
+        hd.attrs["NumPart_ThisFile"] = counts
+        hd.attrs["NumPart_Total"] = counts
+        hd.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint32)
+        hd.attrs["MassTable"] = np.zeros(6)
+        hd.attrs["Time"] = 0.0
+        hd.attrs["Redshift"] = 0.0
+        hd.attrs["BoxSize"] = np.array([box] * 3) if swift else box
+        hd.attrs["NumFilesPerSnapshot"] = 1
+        hd.attrs["Flag_Entropy_ICs"] = 0
+        hd.attrs["Dimension"] = 3
+        if swift:
+            un = f.create_group("Units")
+            for k in SWIFT_UNITS:
+                un.attrs[k] = 1.0
+            un.attrs["Unit current in cgs (U_I)"] = 1.0
+            un.attrs["Unit temperature in cgs (U_T)"] = 1.0
+        else:
+            for k in GADGET_UNITS:
+                hd.attrs[k] = 1.0
+        g = f.create_group("PartType0")
+        g.create_dataset("Coordinates", data=pos)
+        g.create_dataset("Velocities", data=p.vel)
+        g.create_dataset("Masses", data=p.mass)
+        g.create_dataset("ParticleIDs", data=np.arange(1, n + 1, dtype=np.uint64))
+        support = 2.0 * h
+        g.create_dataset("SmoothingLengths" if swift else "SmoothingLength",
+                         data=support / SWIFT_KERNEL_GAMMA["Cubic spline (M4)"] if swift
+                         else support)
+        g.create_dataset("InternalEnergies" if swift else "InternalEnergy",
+                         data=np.full(n, 1.5 * spec.eos.cs**2))
+    frag = out / (f"{name}.yml" if swift else f"{name}.param")
+    frag.write_text(_parameters(spec, t_end_tff, name, swift, h.mean()))
+    return [path, frag]
+
+
+def _parameters(spec: CaseSpec, t_end_tff: float, name: str, swift: bool,
+                h_mean: float) -> str:
+    """The parameter-file fragment matching the case (cgs units)."""
+    t_end = t_end_tff * spec.time.t_ff_quoted
+    dt_snap = spec.output.snapshot_every * spec.time.t_ff_quoted
+    if swift:
+        return "\n".join([
+            f"# SWIFT parameter fragment for sphgrid case {spec.name} (cgs)",
+            "InternalUnitSystem:", "  UnitMass_in_cgs: 1.0", "  UnitLength_in_cgs: 1.0",
+            "  UnitVelocity_in_cgs: 1.0", "  UnitCurrent_in_cgs: 1.0", "  UnitTemp_in_cgs: 1.0",
+            "TimeIntegration:", "  time_begin: 0.", f"  time_end: {t_end!r}",
+            f"  dt_min: {t_end * 1e-10!r}", f"  dt_max: {dt_snap!r}",
+            "Snapshots:", f"  basename: {name}", f"  delta_time: {dt_snap!r}",
+            "SPH:", f"  resolution_eta: {0.5 * (3 * spec.sph.n_neigh / (4 * math.pi))**(1/3)!r}"
+            "   # h = eta (m/rho)^(1/3) in SWIFT's h: set so that 50 neighbours fall within H",
+            "  CFL_condition: 0.3", f"  isothermal_internal_energy: {1.5 * spec.eos.cs**2!r}",
+            "EoS:", f"  isothermal_internal_energy: {1.5 * spec.eos.cs**2!r}",
+            "Gravity:", "  eta: 0.025", "  MAC: geometric", f"  theta_cr: {spec.sph.theta!r}",
+            f"  max_physical_baryon_softening: {h_mean!r}",
+            "InitialConditions:", f"  file_name: {name}_ic.hdf5", "  periodic: 0", ""])
+    return "\n".join([
+        f"% GADGET parameter fragment for sphgrid case {spec.name} (cgs)",
+        f"InitCondFile {name}_ic", "ICFormat 3", "SnapFormat 3",
+        "UnitLength_in_cm 1.0", "UnitMass_in_g 1.0", "UnitVelocity_in_cm_per_s 1.0",
+        "GravityConstantInternal 0", "ComovingIntegrationOn 0", "PeriodicBoundariesOn 0",
+        "TimeBegin 0.0", f"TimeMax {t_end!r}", f"TimeBetSnapshot {dt_snap!r}",
+        f"DesNumNgb {spec.sph.n_neigh}", f"ErrTolTheta {spec.sph.theta!r}",
+        f"MinGasTemp 0  % isothermal: u = {1.5 * spec.eos.cs**2!r} erg/g with gamma = 1 build",
+        f"SofteningGas {h_mean!r}", ""])

@@ -1,0 +1,151 @@
+"""``sphgrid import``: a peer code's snapshots into a run folder.
+
+Every snapshot is opened by the format's backend, sorted by time and measured
+with sphgrid's own definitions (particles: :mod:`interop.measure_particles`;
+meshes: :mod:`interop.measure_mesh`); the series, the snapshots in sphgrid's
+layout and run.toml (with a ``[peer]`` table: code, version, N or mesh, the
+parameters as read) are written to a temporary folder beside ``out`` that is
+renamed to ``out`` only when everything is written, so a failed import leaves
+nothing behind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from cases.runfolder import RunWriter, atomic_write_bytes, folder_holds_run, toml_dumps
+from cases.spec import CaseSpec
+
+from .backends import MeshSnapshot, ParticleSnapshot, get_backend
+from .errors import PeerFileError
+
+
+def _spec_for(spec: CaseSpec, first: ParticleSnapshot | MeshSnapshot) -> CaseSpec:
+    """The case with the peer's particle number (so rho_crit and run.toml say its N)."""
+    if isinstance(first, ParticleSnapshot):
+        return dataclasses.replace(spec, sph=dataclasses.replace(spec.sph, n_particles=first.n))
+    return spec
+
+
+def _plain(v: Any) -> Any:
+    """A TOML-writable copy of a provenance value."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item"):
+        return v.item()
+    return v
+
+
+def _resolution(snap: ParticleSnapshot | MeshSnapshot, code: str) -> str:
+    if isinstance(snap, ParticleSnapshot):
+        return f"{code.lower()} N={snap.n}"
+    return f"{code.lower()} {snap.provenance.get('mesh', '')}".strip()
+
+
+def _measurers(kind: str):
+    if kind == "sph":
+        from . import measure_particles as m
+    else:
+        from . import measure_mesh as m
+    return m
+
+
+def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Path,
+               force: bool = False, command: list[str] | None = None,
+               log=print) -> Path:
+    """Import the peer snapshots ``paths`` of format ``fmt`` into the run folder ``out``.
+
+    Parameters
+    ----------
+    fmt : str
+        A registered format (:func:`interop.backends.formats`).
+    paths : list of path
+        The peer's snapshot files, in any order (sorted by their time).
+    spec : CaseSpec
+        The case the peer ran (sets t_ff, N_neigh, h_min, the EOS for e_therm).
+    out : path
+        The run folder to create.
+    force : bool
+        Replace a run folder that already exists.
+
+    Returns
+    -------
+    Path of the run folder.  Raises :class:`PeerFileError` (a user error) for a
+    file the backend cannot read, before anything is written.
+    """
+    backend = get_backend(fmt)
+    out = Path(out)
+    files = [Path(p) for p in paths]
+    if not files:
+        raise PeerFileError("no files to import")
+    for p in files:
+        if not p.is_file():
+            raise PeerFileError(f"{p}: no such file")
+    if folder_holds_run(out) and not force:
+        raise PeerFileError(f"{out} already holds a run; use --force to replace it")
+    t0 = time.perf_counter()
+    snaps = sorted((backend.open(p, spec) for p in files), key=lambda s: s.t)
+    t_read = time.perf_counter() - t0
+    times = [s.t for s in snaps]
+    if len(set(times)) != len(times):
+        raise PeerFileError(f"two of the {fmt} files hold the same time; give each once")
+    spec = _spec_for(spec, snaps[0])
+    m = _measurers(backend.kind)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.import-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        writer = _write(backend, spec, snaps, tmp, m, command, log, t0, t_read)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    del writer
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
+    return out
+
+
+def _write(backend, spec, snaps, tmp, m, command, log, t0, t_read):
+    first = snaps[0]
+    attrs = {"peer_code": backend.code, "peer_format": backend.name}
+    writer = RunWriter(tmp, spec, backend.kind, _resolution(first, backend.code),
+                       attrs=attrs, command=command)
+    writer.log(f"import of {len(snaps)} {backend.name} snapshots ({backend.code}), "
+               f"read in {t_read:.2f} s")
+    for i, snap in enumerate(snaps):
+        ts = time.perf_counter()
+        state = m.measure(spec, snap)
+        row = m.series_row(state)
+        row["t"] = snap.t
+        row["t_tff"] = snap.t / spec.time.t_ff_quoted
+        row["wall_s"] = time.perf_counter() - t0
+        if i == 0:
+            writer.attrs.update(m.series_attrs(state))
+        writer.append(row, flush=False)
+        snap_attrs = {"case": spec.name, "solver": backend.kind,
+                      "resolution": writer.resolution, "peer_code": backend.code,
+                      "peer_file": str(snap.provenance.get("file", ""))}
+        m.write(state, writer.snapshot_path(i), snap_attrs)
+        msg = (f"{Path(snap.provenance.get('file', '?')).name}: t = {row['t_tff']:.4f} t_ff, "
+               f"rho_max = {row['rho_max']:.4e}, {time.perf_counter() - ts:.2f} s")
+        writer.log(msg)
+        if log is not None:
+            log(msg)
+    writer.close("complete", extra={"imported_snapshots": len(snaps),
+                                    "import_s": time.perf_counter() - t0})
+    meta = tomllib.loads((tmp / "run.toml").read_text())
+    prov = dict(first.provenance)
+    prov["files"] = [str(s.provenance.get("file", "")) for s in snaps]
+    prov.pop("file", None)
+    meta["peer"] = _plain(prov)
+    atomic_write_bytes(tmp / "run.toml", toml_dumps(meta).encode())
+    return writer

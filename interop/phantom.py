@@ -1,0 +1,223 @@
+"""Phantom (Price et al. 2018): import its binary dumps, export a case to its start files.
+
+Conventions (Phantom's source: ``part.F90``, ``kernel_cubic.f90``, ``units.f90``):
+
+- code units ``udist``, ``umass``, ``utime`` (cgs, in every dump header) with
+  G = 1 in code units, Phantom's G being ``gg = 6.672041e-8`` (``physcon.f90``;
+  sphgrid's is 6.674e-8, 3e-4 larger: the exported time unit follows Phantom's
+  G so that Phantom accepts the file, and the free-fall time differs by 1.5e-4);
+- ``h = hfact (m / rho)^(1/3)`` with the cubic spline's support ``2h``: the
+  same definition as sphgrid's, only the default ``hfact`` differs (Phantom
+  1.2, i.e. 57.9 neighbours; sphgrid 1.1435 for 50).  The export sets
+  ``hfact`` from ``sph.n_neigh`` so both count the same neighbours;
+- isothermal sound speed: ``polyk = c_s^2`` (code units), stored in the header
+  as ``RK2 = 3/2 polyk``; no ``u`` array in an isothermal build;
+- particle masses in the header (``massoftype``), type per particle in
+  ``itype`` when more than one type is present; accreted particles have h < 0;
+- the origin is where the set-up put it (the export: the cloud centre), the
+  boundaries are open (no ``xmin`` ... unless the build is periodic).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cases.derived import rho0
+from cases.ic_particles import make_particles
+from cases.spec import CaseSpec
+from cases.units import M_SUN
+
+from .backends import Backend, ParticleSnapshot, register
+from .errors import PeerFileError, expected
+from .phantom_format import INT1, read_dump, write_dump
+
+#: Phantom's gravitational constant (``physcon.f90``) [cm^3 g^-1 s^-2].
+G_PHANTOM = 6.672041e-8
+#: Phantom's particle type of gas (``igas`` in part.F90).
+IGAS = 1
+#: Header values recorded as the peer's parameters when present.
+PARAMETERS = ("hfact", "tolh", "C_cour", "C_force", "alpha", "alphau", "ieos", "gamma",
+              "RK2", "iexternalforce", "nptmass", "majorv", "minorv", "microv", "udist",
+              "umass", "utime", "massoftype", "dtmax", "nblocks")
+
+
+class PhantomBackend(Backend):
+    """Phantom's standard (tagged, Fortran unformatted) binary full dumps."""
+
+    name = "phantom"
+    kind = "sph"
+    code = "Phantom"
+
+    def guess_can_open(self, path: Path) -> bool:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+        if len(head) < 8:
+            return False
+        for endian in "<>":
+            n = int.from_bytes(head[:4], "little" if endian == "<" else "big", signed=True)
+            i1 = int.from_bytes(head[4:8], "little" if endian == "<" else "big", signed=True)
+            if n in (20, 24) and i1 == INT1:
+                return True
+        return False
+
+    def open(self, path: Path, spec=None) -> ParticleSnapshot:
+        d = read_dump(path)
+        if not d.full:
+            raise expected(path, "a Phantom full dump (velocities)", "a small dump")
+        p = d.particles
+        missing = [k for k in ("x", "y", "z", "h", "vx", "vy", "vz") if k not in p]
+        if missing:
+            raise expected(path, "particle arrays x y z h vx vy vz", f"no {', '.join(missing)}")
+        hd = d.header
+        try:
+            udist, umass, utime = (float(hd[k]) for k in ("udist", "umass", "utime"))
+            masses = np.atleast_1d(np.asarray(hd["massoftype"], dtype=float))
+            t = float(hd["time"]) * utime
+        except KeyError as exc:
+            raise expected(path, "header values udist, umass, utime, massoftype and time",
+                           f"no {exc.args[0]}") from None
+        h = p["h"].astype(float)
+        itype = p["itype"].astype(int) if "itype" in p else np.full(h.size, IGAS)
+        gas = (itype == IGAS) & (h > 0.0)  # h < 0: accreted / dead particle
+        pos = np.column_stack([p["x"], p["y"], p["z"]])[gas] * udist
+        vel = np.column_stack([p["vx"], p["vy"], p["vz"]])[gas] * (udist / utime)
+        mass = np.full(int(gas.sum()), masses[IGAS - 1] * umass)
+        ids = (p["iorig"][gas].astype(np.int64) - 1 if "iorig" in p
+               else np.flatnonzero(gas).astype(np.int64))
+        params = {k: hd[k] for k in PARAMETERS if k in hd}
+        if "RK2" in hd:
+            params["cs"] = math.sqrt(2.0 / 3.0 * float(hd["RK2"])) * udist / utime
+        prov = {"code": self.code, "format": self.name, "version": d.version,
+                "fileid": d.fileid.strip(), "file": str(path), "n_particles": int(gas.sum()),
+                "n_dead_or_other": int((~gas).sum()),
+                "n_sinks": int(hd.get("nptmass", 0)), "parameters": params}
+        return ParticleSnapshot(t=t, pos=pos, vel=vel, mass=mass, ids=ids,
+                                h_peer=h[gas] * udist, provenance=prov)
+
+
+register(PhantomBackend())
+
+
+def phantom_units(spec: CaseSpec) -> tuple[float, float, float]:
+    """(udist, umass, utime) [cgs] for a case: the cloud radius, M_sun and G = 1
+    with Phantom's G."""
+    udist, umass = spec.cloud.radius, M_SUN
+    return udist, umass, math.sqrt(udist**3 / (G_PHANTOM * umass))
+
+
+def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
+             hfact: float) -> str:
+    """The Phantom .in parameter file of an exported case."""
+    t_unit = spec.time.t_ff_quoted / utime
+    rows = [
+        ("logfile", f"{name}01.log", "file to which output is directed"),
+        ("dumpfile", f"{name}_00000.tmp", "dump file to start from"),
+        ("tmax", f"{t_end_tff * t_unit:.6f}", f"end time ({t_end_tff} t_ff quoted)"),
+        ("dtmax", f"{spec.output.snapshot_every * t_unit:.6f}",
+         f"time between dumps ({spec.output.snapshot_every} t_ff)"),
+        ("nmax", "-1", "maximum number of timesteps"),
+        ("nout", "-1", "write dumpfile every n dtmax"),
+        ("twallmax", "000:00", "maximum wall time"),
+        ("nfulldump", "1", "full dump every n dumps (all full: sphgrid imports velocities)"),
+        ("iverbose", "0", "verboseness of log"),
+        ("dtwallmax", "024:00", "maximum wall time between dumps"),
+        ("C_cour", "0.300", "Courant factor (sphgrid: sph.courant)"),
+        ("C_force", "0.250", "dt_force factor (sphgrid: sph.force_factor)"),
+        ("tolv", "1.000E-02", "tolerance on v iterations in timestepping"),
+        ("tree_accuracy", f"{spec.sph.theta:.3f}", "tree opening criterion (sphgrid: sph.theta)"),
+        ("hfact", f"{hfact:.4f}", f"h = hfact (m/rho)^(1/3): {spec.sph.n_neigh} neighbours"),
+        ("tolh", "1.000E-04", "tolerance on h-rho iterations"),
+        ("alpha", f"{spec.sph.av_alpha:.3f}", "MINIMUM shock viscosity parameter"),
+        ("alphamax", f"{spec.sph.av_alpha:.3f}", "MAXIMUM shock viscosity parameter"),
+        ("beta", f"{spec.sph.av_beta:.3f}", "non-linear shock viscosity parameter"),
+        ("ieos", "1", "isothermal; c_s^2 = polyk from the dump header"),
+        ("mu", "2.381", "mean molecular weight (unused by ieos = 1)"),
+        ("isink_potential", "0", "sink potential"),
+        ("icreate_sinks", "0", "no sink creation (sphgrid's bb93 has none)"),
+        ("h_soft_sinksink", "0.000", "softening length between sink particles"),
+        ("f_acc", "0.800", "particles < f_acc*h_acc accreted without checks"),
+        ("iexternalforce", "0", "no external force"),
+        ("irealvisc", "0", "no physical viscosity"),
+        ("shearparam", "0.100", "unused"),
+        ("bulkvisc", "0.000", "unused"),
+        ("rkill", "-1.000", "no particle removal"),
+        ("curlv", "F", "output curl v in dump files"),
+        ("track_lum", "F", "write du/dt to dump files"),
+        ("gw", "F", "calculate gravitational wave strain"),
+    ]
+    head = (f"# Phantom runtime options for sphgrid case '{spec.name}' (written by "
+            f"sphgrid export, {time.strftime('%Y-%m-%d')})\n"
+            "# Build: SETUP=empty GRAVITY=yes ISOTHERMAL=yes IND_TIMESTEPS=yes KERNEL=cubic\n"
+            "# Options not present assume their default values\n\n")
+    return head + "".join(f"{k:>20} = {v:>14}    ! {doc}\n" for k, v, doc in rows)
+
+
+def export_phantom(spec: CaseSpec, out: Path, t_end_tff: float, name: str) -> list[Path]:
+    """Write ``NAME_00000.tmp`` (a Phantom full dump of the case's particles) and
+    ``NAME.in`` into ``out``; returns the files written.
+
+    The particles are sphgrid's own initial conditions (``make_particles``): the
+    same lattice, m=2 azimuthal displacement and rotation.  h is the uniform-
+    density estimate ``hfact (m / rho0)^(1/3)``; Phantom solves h and rho on start.
+    """
+    from sph.density import h_factor
+
+    if spec.eos.kind != "isothermal":
+        raise PeerFileError(f"export to phantom supports eos.kind = 'isothermal' (this build), "
+                            f"not {spec.eos.kind!r}")
+    udist, umass, utime = phantom_units(spec)
+    p = make_particles(spec)
+    n = p.n
+    hfact = h_factor(spec.sph.n_neigh)
+    m = float(p.mass[0])
+    if not np.allclose(p.mass, m, rtol=1e-12):
+        raise PeerFileError("export to phantom needs equal-mass particles")
+    h = hfact * (m / rho0(spec)) ** (1.0 / 3.0)
+    uvel = udist / utime
+    cs2 = (spec.eos.cs / uvel) ** 2
+    ids = np.arange(1, n + 1, dtype=np.int64)
+    header = [
+        ("int", "nparttot", n), ("int", "ntypes", 1), ("int", "npartoftype", [n]),
+        ("int", "nblocks", 1), ("int", "nptmass", 0), ("int", "ndustlarge", 0),
+        ("int", "ndustsmall", 0), ("int", "idtmax_n", 1), ("int", "idtmax_frac", 0),
+        ("int", "idumpfile", 0), ("int", "isink", 0),
+        ("int8", "nparttot", n), ("int8", "ntypes", 1), ("int8", "npartoftype", [n]),
+        ("int4", "iexternalforce", 0), ("int4", "ieos", 1),
+        ("real", "time", 0.0),
+        ("real", "dtmax", spec.output.snapshot_every * spec.time.t_ff_quoted / utime),
+        ("real", "rhozero", rho0(spec) / (umass / udist**3)), ("real", "hfact", hfact),
+        ("real", "tolh", 1e-4), ("real", "C_cour", spec.sph.courant),
+        ("real", "C_force", spec.sph.force_factor), ("real", "alpha", spec.sph.av_alpha),
+        ("real", "alphau", 0.0), ("real", "alphaB", 0.0), ("real", "massoftype", [m / umass]),
+        ("real", "Bextx", 0.0), ("real", "Bexty", 0.0), ("real", "Bextz", 0.0),
+        ("real", "dum", 0.0), ("real", "get_conserv", 1.0), ("real", "mtot_in", 0.0),
+        ("real", "etot_in", 0.0), ("real", "angtot_in", 0.0), ("real", "totmom_in", 0.0),
+        ("real", "gamma", 1.0), ("real", "RK2", 1.5 * cs2), ("real", "polyk2", 0.0),
+        ("real", "qfacdisc", 0.75), ("real", "qfacdisc2", 0.75), ("real", "cs_min", 0.0),
+        ("real8", "udist", udist), ("real8", "umass", umass), ("real8", "utime", utime),
+        ("real8", "umagfd", 1.0),
+    ]
+    block1 = [("real", "x", p.pos[:, 0] / udist), ("real", "y", p.pos[:, 1] / udist),
+              ("real", "z", p.pos[:, 2] / udist), ("real", "vx", p.vel[:, 0] / uvel),
+              ("real", "vy", p.vel[:, 1] / uvel), ("real", "vz", p.vel[:, 2] / uvel),
+              ("real4", "h", np.full(n, h / udist)), ("int8", "iorig", ids)]
+    fileid = (f"FT:Phantom:sphgrid-export:case {spec.name} (hydro+grav): "
+              f"{time.strftime('%d/%m/%Y %H:%M:%S')}")
+    out.mkdir(parents=True, exist_ok=True)
+    dump = out / f"{name}_00000.tmp"
+    write_dump(dump, fileid, header, [block1, []])
+    infile = out / f"{name}.in"
+    infile.write_text(_in_file(name, spec, t_end_tff, utime, hfact))
+    return [dump, infile]
+
+
+def describe_export(spec: CaseSpec, name: str) -> dict[str, Any]:
+    """Numbers the export's README states (units and the time of 1 t_ff in code units)."""
+    udist, umass, utime = phantom_units(spec)
+    return {"udist": udist, "umass": umass, "utime": utime,
+            "t_ff_code": spec.time.t_ff_quoted / utime, "run": f"phantom {name}.in"}
