@@ -64,6 +64,6 @@ if ! have_wheels "$WHEELS"; then
 fi
 
 "$VPY" -m pip install -q "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl "$WHEELS"/petsc4py-"$PETSC_VERSION"-*.whl
-"$VPY" -m pip install -q -e ".[test,bench]"
+"$VPY" -m pip install -q -e ".[test,bench,yt]"
 cat pyproject.toml tools/setup.sh | sha256sum | cut -d' ' -f1 > "$STAMP"
 echo "setup: done ($("$VPY" -c 'import petsc4py, numba, numpy; print("petsc4py", petsc4py.__version__, "numba", numba.__version__, "numpy", numpy.__version__)'))"

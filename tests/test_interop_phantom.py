@@ -1,0 +1,153 @@
+"""Phantom import and export on real Phantom output (tests/data/peers/phantom).
+
+The two dumps are bb93 at N = 5000, t = 1.0 and 1.1 t_ff, written by Phantom
+(commit f68ddd7, build and run recipe in docs/phantom.md) started from
+``sphgrid export bb93 --set sph.n_particles=5000 --format phantom``.
+"""
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from cases.runfolder import read_run, validate_run
+from cases.spec import load_case
+from compare.cli import main
+from interop.backends import get_backend, guess_format
+from interop.errors import PeerFileError
+from interop.export import export_case
+from interop.importer import import_run
+from interop.phantom import G_PHANTOM, phantom_units
+from interop.phantom_format import read_dump
+
+DATA = Path(__file__).parent / "data" / "peers" / "phantom"
+DUMPS = [DATA / "bb93_00020", DATA / "bb93_00022"]
+#: Phantom's h-rho iteration tolerance in these runs (tolh in the dump header):
+#: |dh/h| < tolh, so its density m (hfact/h)^3 is within 3 tolh of the converged one.
+TOLH = 1e-4
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_case("bb93", ["sph.n_particles=5000"])
+
+
+@pytest.fixture(scope="module")
+def imported(tmp_path_factory, spec):
+    out = tmp_path_factory.mktemp("imp") / "phantom"
+    import_run("phantom", DUMPS, spec, out, log=None)
+    return out
+
+
+def test_reader_header_and_arrays():
+    d = read_dump(DUMPS[1])
+    assert d.full and d.real_bytes == 8 and d.endian == "<"
+    assert d.fileid.startswith("FT:Phantom:2026.0.1")
+    hd = d.header
+    assert hd["nparttot"] == 5000 and hd["ieos"] == 1 and hd["nptmass"] == 0
+    assert hd["hfact"] == pytest.approx(1.1427)
+    p = d.particles
+    assert {"x", "y", "z", "h", "vx", "vy", "vz", "iorig"} <= set(p)
+    assert p["h"].dtype == np.float32 and p["x"].dtype == np.float64
+    assert sorted(p["iorig"]) == list(range(1, 5001))
+    # 1 M_sun in 5000 equal particles (code mass unit 1.989e33 g)
+    assert hd["massoftype"][0] * 5000 == pytest.approx(1.0, rel=1e-12)
+
+
+def test_guess_format_recognises_phantom_only(tmp_path):
+    assert guess_format(DUMPS[0]) == "phantom"
+    other = tmp_path / "x.txt"
+    other.write_text("not a dump\n")
+    assert not get_backend("phantom").guess_can_open(other)
+
+
+def test_import_is_a_valid_run_folder(imported):
+    assert validate_run(imported) == []
+    run = read_run(imported)
+    assert run.solver == "sph" and run.meta["resolution"] == "phantom N=5000"
+    assert run.series.sizes["time"] == 2 and len(run.snapshots) == 2
+    assert run.series["t_tff"].values == pytest.approx([1.0, 1.1], abs=1e-5)
+    import tomllib
+    meta = tomllib.loads((imported / "run.toml").read_text())
+    assert meta["peer"]["code"] == "Phantom" and meta["peer"]["version"] == "2026.0.1"
+    assert meta["peer"]["parameters"]["hfact"] == pytest.approx(1.1427)
+    assert meta["spec"]["sph"]["n_particles"] == 5000
+
+
+def test_densities_match_phantoms_own_within_its_tolerance(imported):
+    """sphgrid's grad-h density on Phantom's particles equals Phantom's m (hfact/h)^3:
+    same kernel, same h definition, same hfact; the bound is Phantom's h tolerance
+    (3 tolh on rho) plus the real*4 storage of h (3 x 6e-8)."""
+    d = read_dump(DUMPS[1])
+    udist, umass = d.header["udist"], d.header["umass"]
+    m = d.header["massoftype"][0]
+    rho_phantom = m * (d.header["hfact"] / d.particles["h"].astype(float)) ** 3
+    rho_phantom *= umass / udist**3
+    with h5py.File(read_run(imported).snapshots[1]) as f:
+        ids = f["PartType0/ParticleIDs"][()]
+        rho = f["PartType0/Density"][()]
+        h = f["PartType0/SmoothingLength"][()]
+    order = np.argsort(d.particles["iorig"])
+    ref = rho_phantom[order][ids.astype(np.int64) - 1]
+    # h_min = 1e14 cm of the case is not reached (h > 1e15 cm at 1.1 t_ff)
+    assert h.min() > 1e14
+    assert np.max(np.abs(rho / ref - 1.0)) < 3 * TOLH + 2e-7
+
+
+def test_series_values_are_sphgrids_definitions(imported, spec):
+    run = read_run(imported)
+    ds = run.series
+    assert ds["mass"].values == pytest.approx(1.989e33, rel=1e-12)
+    with h5py.File(run.snapshots[1]) as f:
+        rho = f["PartType0/Density"][()]
+        pos = f["PartType0/Coordinates"][()]
+        vel = f["PartType0/Velocities"][()]
+        mass = f["PartType0/Masses"][()]
+    assert ds["rho_max"].values[1] == rho.max()
+    lz = np.sum(mass * (pos[:, 0] * vel[:, 1] - pos[:, 1] * vel[:, 0]))
+    assert ds["l_z"].values[1] == pytest.approx(lz, rel=1e-10)
+    # isothermal: e_therm = 3/2 M c_s^2 exactly
+    assert ds["e_therm"].values[1] == pytest.approx(1.5 * 1.989e33 * spec.eos.cs**2, rel=1e-12)
+
+
+def test_truncated_dump_is_refused_and_leaves_nothing(tmp_path, spec, capsys):
+    bad = tmp_path / "bb93_cut"
+    data = DUMPS[1].read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(PeerFileError, match="bb93_cut.*truncated"):
+        read_dump(bad)
+    out = tmp_path / "run"
+    code = main(["import", "phantom", str(DUMPS[0]), str(bad), "--case", "bb93",
+                 "--set", "sph.n_particles=5000", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "bb93_cut" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and list(tmp_path.iterdir()) == [bad]
+
+
+def test_foreign_file_is_refused(tmp_path):
+    foreign = tmp_path / "snap.hdf5"
+    with h5py.File(foreign, "w") as f:
+        f.create_dataset("x", data=np.zeros(3))
+    with pytest.raises(PeerFileError, match="snap.hdf5: expected a Phantom binary dump"):
+        get_backend("phantom").open(foreign)
+
+
+def test_export_writes_the_case_particles(tmp_path, spec):
+    from cases.ic_particles import make_particles
+
+    files = export_case(spec, "phantom", tmp_path, until=1.1)
+    assert [f.name for f in files] == ["bb93_00000.tmp", "bb93.in"]
+    d = read_dump(files[0])
+    udist, umass, utime = phantom_units(spec)
+    p = make_particles(spec)
+    pos = np.column_stack([d.particles[k] for k in "xyz"]) * udist
+    assert np.allclose(pos, p.pos, rtol=1e-14, atol=0.0)
+    # G = 1 in Phantom's code units with Phantom's G (Phantom refuses anything else)
+    assert G_PHANTOM * umass * utime**2 / udist**3 == pytest.approx(1.0, rel=1e-14)
+    text = files[1].read_text()
+    assert "hfact =" in text and "1.1427" in text and "ieos =" in text
+    # the exported dump imports back (t = 0)
+    snap = get_backend("phantom").open(files[0])
+    assert snap.n == 5000 and snap.t == 0.0
+    assert np.allclose(snap.vel, p.vel, rtol=1e-12, atol=1e-12 * np.abs(p.vel).max())
