@@ -53,6 +53,18 @@ def _scalar(v) -> float:
     return float(a[0])
 
 
+def _text(v) -> str | float:
+    """An attribute as a number (one-element arrays too) or a string."""
+    if isinstance(v, bytes):
+        return v.decode(errors="replace")
+    a = np.asarray(v)
+    if a.dtype.kind in "iuf" and a.size == 1:
+        return float(a.ravel()[0])
+    if a.dtype.kind == "S" and a.size == 1:
+        return a.ravel()[0].decode(errors="replace")
+    return str(v.tolist() if hasattr(v, "tolist") else v)
+
+
 def _open(path: Path) -> h5py.File:
     try:
         if not h5py.is_hdf5(path):
@@ -68,8 +80,13 @@ class _ParticleHDF5(Backend):
     names: tuple[str, ...] = ()
 
     def _is_swift(self, f: h5py.File) -> bool:
-        return "Units" in f and all(k in f["Units"].attrs for k in SWIFT_UNITS) and (
-            "SmoothingLengths" in f.get("PartType0", {}) or "Code" in f["Header"].attrs)
+        if "Units" not in f or not all(k in f["Units"].attrs for k in SWIFT_UNITS):
+            return False
+        code = f["Header"].attrs.get("Code", b"")
+        code = code.decode() if isinstance(code, bytes) else str(code)
+        return "SmoothingLengths" in f.get("PartType0", {}) or code == "SWIFT" or (
+            f["Header"].attrs.get("Dimension") is not None
+            and "UnitLength_in_cm" not in f["Header"].attrs)
 
     def guess_can_open(self, path: Path) -> bool:
         if not h5py.is_hdf5(path):
@@ -125,6 +142,8 @@ class _ParticleHDF5(Backend):
             shift = 0.5 * box
         ids = (g[id_name][()].astype(np.int64) - 1) if id_name in g else np.arange(n)
         h_peer = None
+        if h_name not in g and h_name.endswith("s"):  # SWIFT's initial-conditions name
+            h_name = h_name[:-1]
         if h_name in g:
             h_peer = g[h_name][()].astype(float) * self.support_over_h(f) / 2.0 * u.length
         t = _scalar(hd.get("Time", 0.0)) * u.time
@@ -134,8 +153,15 @@ class _ParticleHDF5(Backend):
                 "support_over_stored_h": self.support_over_h(f)}
         for k in ("Code", "Git Revision", "Version"):
             if k in hd:
-                v = hd[k]
-                prov[k.lower().replace(" ", "_")] = v.decode() if isinstance(v, bytes) else str(v)
+                prov[k.lower().replace(" ", "_")] = _text(hd[k])
+        if "Code" in f and "Code Version" in f["Code"].attrs:  # SWIFT
+            prov["version"] = _text(f["Code"].attrs["Code Version"])
+        params = {}
+        for grp in ("Code", "HydroScheme", "GravityScheme", "Parameters"):
+            if grp in f:
+                params[grp] = {k: _text(v) for k, v in f[grp].attrs.items()}
+        if params:
+            prov["parameters"] = params
         return ParticleSnapshot(t=t, pos=(pos - shift) * u.length, vel=vel * u.velocity,
                                 mass=mass * u.mass, ids=ids, h_peer=h_peer, provenance=prov)
 
@@ -255,11 +281,11 @@ def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str
         g.create_dataset("Masses", data=p.mass)
         g.create_dataset("ParticleIDs", data=np.arange(1, n + 1, dtype=np.uint64))
         support = 2.0 * h
-        g.create_dataset("SmoothingLengths" if swift else "SmoothingLength",
-                         data=support / SWIFT_KERNEL_GAMMA["Cubic spline (M4)"] if swift
-                         else support)
-        g.create_dataset("InternalEnergies" if swift else "InternalEnergy",
-                         data=np.full(n, 1.5 * spec.eos.cs**2))
+        # initial conditions use the singular names in both codes (SWIFT's snapshots
+        # write SmoothingLengths / InternalEnergies)
+        g.create_dataset("SmoothingLength", data=support / SWIFT_KERNEL_GAMMA[
+            "Cubic spline (M4)"] if swift else support)
+        g.create_dataset("InternalEnergy", data=np.full(n, 1.5 * spec.eos.cs**2))
     frag = out / (f"{name}.yml" if swift else f"{name}.param")
     frag.write_text(_parameters(spec, t_end_tff, name, swift, h.mean()))
     return [path, frag]
@@ -271,20 +297,40 @@ def _parameters(spec: CaseSpec, t_end_tff: float, name: str, swift: bool,
     t_end = t_end_tff * spec.time.t_ff_quoted
     dt_snap = spec.output.snapshot_every * spec.time.t_ff_quoted
     if swift:
+        from cases.derived import cloud_mass
+
+        # internal units: the cloud mass and radius, and c_s (values of order one in
+        # SWIFT's single-precision particle fields); the ICs are cgs and SWIFT converts
+        ul, um, uv = spec.cloud.radius, cloud_mass(spec), spec.eos.cs
+        ut = ul / uv
+        eta = 2.0 * 0.5 * (3 * spec.sph.n_neigh / (4 * math.pi)) ** (1 / 3) / SWIFT_KERNEL_GAMMA[
+            "Cubic spline (M4)"]
+        soft = spec.sph.h_min if spec.sph.h_min > 0 else h_mean
         return "\n".join([
-            f"# SWIFT parameter fragment for sphgrid case {spec.name} (cgs)",
-            "InternalUnitSystem:", "  UnitMass_in_cgs: 1.0", "  UnitLength_in_cgs: 1.0",
-            "  UnitVelocity_in_cgs: 1.0", "  UnitCurrent_in_cgs: 1.0", "  UnitTemp_in_cgs: 1.0",
-            "TimeIntegration:", "  time_begin: 0.", f"  time_end: {t_end!r}",
-            f"  dt_min: {t_end * 1e-10!r}", f"  dt_max: {dt_snap!r}",
-            "Snapshots:", f"  basename: {name}", f"  delta_time: {dt_snap!r}",
-            "SPH:", f"  resolution_eta: {0.5 * (3 * spec.sph.n_neigh / (4 * math.pi))**(1/3)!r}"
-            "   # h = eta (m/rho)^(1/3) in SWIFT's h: set so that 50 neighbours fall within H",
-            "  CFL_condition: 0.3", f"  isothermal_internal_energy: {1.5 * spec.eos.cs**2!r}",
-            "EoS:", f"  isothermal_internal_energy: {1.5 * spec.eos.cs**2!r}",
-            "Gravity:", "  eta: 0.025", "  MAC: geometric", f"  theta_cr: {spec.sph.theta!r}",
-            f"  max_physical_baryon_softening: {h_mean!r}",
-            "InitialConditions:", f"  file_name: {name}_ic.hdf5", "  periodic: 0", ""])
+            f"# SWIFT parameter file for sphgrid case {spec.name}; run with",
+            f"#   swift --hydro --self-gravity --threads=2 {name}.yml",
+            "# (a build configured --with-hydro=minimal --with-equation-of-state=isothermal-gas",
+            "#  --with-kernel=cubic-spline)",
+            "InternalUnitSystem:", f"  UnitMass_in_cgs:     {um!r}",
+            f"  UnitLength_in_cgs:   {ul!r}", f"  UnitVelocity_in_cgs: {uv!r}",
+            "  UnitCurrent_in_cgs:  1", "  UnitTemp_in_cgs:     1",
+            "TimeIntegration:", "  time_begin:  0.",
+            f"  time_end:    {t_end / ut!r}   # {t_end_tff} t_ff",
+            "  dt_min:      1e-12", f"  dt_max:      {dt_snap / ut!r}",
+            "Snapshots:", f"  basename:    {name}", "  time_first:  0.",
+            f"  delta_time:  {dt_snap / ut!r}   # {spec.output.snapshot_every} t_ff",
+            "Statistics:", f"  delta_time:  {dt_snap / ut!r}",
+            "Scheduler:", "  max_top_level_cells: 8",
+            "SPH:", f"  resolution_eta:  {eta!r}   # SWIFT's h = eta (m/rho)^(1/3) = 2 h / gamma_K:"
+            f" {spec.sph.n_neigh} neighbours within the support",
+            f"  CFL_condition:   {spec.sph.courant!r}", "  h_max:           1.0",
+            "EoS:", "  isothermal_internal_energy: 1.5   # 3/2 c_s^2 in internal units",
+            "Gravity:", "  eta:          0.025", "  MAC:          geometric",
+            f"  theta_cr:     {spec.sph.theta!r}",
+            f"  max_physical_DM_softening:     {soft / ul!r}",
+            f"  max_physical_baryon_softening: {soft / ul!r}   # fixed: {soft:.3g} cm "
+            "(SWIFT has no adaptive gas softening)",
+            "InitialConditions:", f"  file_name:  {name}_ic.hdf5", "  periodic:   0", ""])
     return "\n".join([
         f"% GADGET parameter fragment for sphgrid case {spec.name} (cgs)",
         f"InitCondFile {name}_ic", "ICFormat 3", "SnapFormat 3",
