@@ -29,11 +29,38 @@ def export_case(spec: CaseSpec, fmt: str, out: str | Path, until: float | None =
     name = name or spec.name
     if fmt == "phantom":
         from .phantom import export_phantom
-        return export_phantom(spec, out, t_end, name)
-    if fmt == "athena++":
+        files = export_phantom(spec, out, t_end, name)
+    elif fmt == "athena++":
         from .athena import export_athena
-        return export_athena(spec, out, t_end, name)
-    if fmt in ("gadget-hdf5", "swift"):
+        files = export_athena(spec, out, t_end, name)
+    elif fmt in ("gadget-hdf5", "swift"):
         from .gadget import export_particles_hdf5
-        return export_particles_hdf5(spec, out, t_end, name, fmt)
-    raise PeerFileError(f"unknown export format {fmt!r}; formats: {', '.join(EXPORT_FORMATS)}")
+        files = export_particles_hdf5(spec, out, t_end, name, fmt)
+    else:
+        raise PeerFileError(
+            f"unknown export format {fmt!r}; formats: {', '.join(EXPORT_FORMATS)}")
+    readme = out / "README.txt"
+    readme.write_text(_readme(spec, fmt, name, t_end, files))
+    return files + [readme]
+
+
+#: How to run each peer on the exported folder, and how to import its output.
+RUN = {
+    "phantom": ("OMP_NUM_THREADS=2 phantom {name}.in   (build: docs/phantom.md)",
+                "sphgrid import phantom {name}_0???? --case {case} --out RUN_DIR"),
+    "athena++": ("OMP_NUM_THREADS=2 athena -i athinput.{name}   (build: docs/athena.md)",
+                 "sphgrid import athena++ {name}.out2.*.athdf --case {case} --out RUN_DIR"),
+    "swift": ("swift --hydro --self-gravity --threads=2 {name}.yml   (build: docs/peers.md)",
+              "sphgrid import swift {name}_????.hdf5 --case {case} --out RUN_DIR"),
+    "gadget-hdf5": ("complete {name}.param for your GADGET/GIZMO build (docs/peers.md)",
+                    "sphgrid import gadget-hdf5 snapshot_*.hdf5 --case {case} --out RUN_DIR"),
+}
+
+
+def _readme(spec: CaseSpec, fmt: str, name: str, t_end: float, files: list[Path]) -> str:
+    run, imp = (x.format(name=name, case=spec.name) for x in RUN[fmt])
+    return (f"sphgrid case {spec.name} exported for {fmt}, to {t_end} t_ff "
+            f"(t_ff = {spec.time.t_ff_quoted:g} s)\n"
+            f"files: {', '.join(f.name for f in files)}\n"
+            f"run:    {run}\n"
+            f"import: {imp}   (add the --set options used for the export)\n")

@@ -244,6 +244,9 @@ def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str
     """
     from sph.density import h_factor
 
+    if spec.eos.kind != "isothermal":
+        raise PeerFileError(f"export to {fmt} supports eos.kind = 'isothermal' (an "
+                            f"isothermal build), not {spec.eos.kind!r}")
     p = make_particles(spec)
     n = p.n
     hfact = h_factor(spec.sph.n_neigh)

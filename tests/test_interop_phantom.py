@@ -137,7 +137,7 @@ def test_export_writes_the_case_particles(tmp_path, spec):
     from cases.ic_particles import make_particles
 
     files = export_case(spec, "phantom", tmp_path, until=1.1)
-    assert [f.name for f in files] == ["bb93_00000.tmp", "bb93.in"]
+    assert [f.name for f in files] == ["bb93_00000.tmp", "bb93.in", "README.txt"]
     d = read_dump(files[0])
     udist, umass, utime = phantom_units(spec)
     p = make_particles(spec)
