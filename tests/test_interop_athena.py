@@ -148,3 +148,41 @@ def test_force_replaces_and_refuses_without(tmp_path, spec):
     import_run("athena++", FILES[1:], spec, out, force=True, log=None)
     assert read_run(out).series.sizes["time"] == 1
     shutil.rmtree(out)
+
+
+def test_adaptive_layout_level_boxes_and_diagnostics(spec):
+    """An adaptive-style layout (one root block refined, its neighbours not; blocks
+    listed in any order): every cell counted once in the series, and the level-1 box
+    (the refined block's bounding box) filled from its own blocks only."""
+    from interop.backends import MeshBlock, MeshSnapshot
+
+    n, dx0 = 4, 1.0e16
+    rng = np.random.default_rng(1)
+    blocks = []
+    for k in range(2):
+        for j in range(2):
+            for i in range(2):
+                lower = np.array([i, j, k]) * n * dx0 - n * dx0
+                if (i, j, k) == (1, 1, 1):
+                    for c in np.ndindex(2, 2, 2):
+                        rho = rng.uniform(1e-18, 2e-18, (n, n, n))
+                        blocks.append(MeshBlock(lower + np.array(c) * n * dx0 / 2, dx0 / 2, 1,
+                                                rho, np.zeros((3, n, n, n))))
+                else:
+                    blocks.append(MeshBlock(lower, dx0, 0, np.full((n, n, n), 1e-18),
+                                            np.zeros((3, n, n, n))))
+    blocks = [blocks[i] for i in rng.permutation(len(blocks))]
+    snap = MeshSnapshot(t=0.0, blocks=blocks)
+    row = series_row(measure(spec, snap))
+    mass = sum(b.rho.sum() * b.dx**3 for b in blocks)
+    assert row["mass"] == pytest.approx(mass, rel=1e-14)
+    boxes = level_boxes(blocks)
+    assert [b["rho"].shape for b in boxes] == [(8, 8, 8), (8, 8, 8)]
+    # root box: the refined octant holds the children's averages, so the mass is the same
+    assert boxes[0]["rho"].sum() * dx0**3 == pytest.approx(mass, rel=1e-12)
+    fine = [b for b in blocks if b.level == 1]
+    assert boxes[1]["rho"].sum() * (dx0 / 2) ** 3 == pytest.approx(
+        sum(b.rho.sum() for b in fine) * (dx0 / 2) ** 3, rel=1e-12)
+    # rho_cen: the eight cells touching the origin are the root blocks' corner cells
+    assert row["rho_cen"] == pytest.approx(1e-18 * 7 / 8 + float(np.mean(
+        [b.rho[0, 0, 0] for b in fine if np.allclose(b.lower, 0.0)])) / 8, rel=1e-12)
