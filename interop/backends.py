@@ -15,8 +15,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import PeerFileError
-
 
 @dataclass
 class ParticleSnapshot:
@@ -107,34 +105,3 @@ def register(backend: Backend) -> Backend:
     """Add a backend to the registry (by its name)."""
     _REGISTRY[backend.name] = backend
     return backend
-
-
-def _load_builtin() -> None:
-    from . import athena, gadget, phantom  # noqa: F401  (they register themselves)
-
-
-def formats() -> list[str]:
-    """Names of every registered format."""
-    _load_builtin()
-    return sorted(_REGISTRY)
-
-
-def get_backend(name: str) -> Backend:
-    """The backend of format ``name``; :class:`PeerFileError` for an unknown one."""
-    _load_builtin()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise PeerFileError(f"unknown format {name!r}; formats: {', '.join(formats())}") from None
-
-
-def guess_format(path: Path) -> str | None:
-    """The first registered format whose backend says it can open ``path``."""
-    _load_builtin()
-    for name, b in sorted(_REGISTRY.items()):
-        try:
-            if b.guess_can_open(path):
-                return name
-        except OSError:
-            continue
-    return None

@@ -22,8 +22,9 @@ from typing import Any
 from cases.runfolder import RunWriter, atomic_write_bytes, folder_holds_run, toml_dumps
 from cases.spec import CaseSpec
 
-from .backends import MeshSnapshot, ParticleSnapshot, get_backend
+from .backends import MeshSnapshot, ParticleSnapshot
 from .errors import PeerFileError
+from .formats import get_backend
 
 
 def _spec_for(spec: CaseSpec, first: ParticleSnapshot | MeshSnapshot) -> CaseSpec:
@@ -66,7 +67,7 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     Parameters
     ----------
     fmt : str
-        A registered format (:func:`interop.backends.formats`).
+        A registered format (:func:`interop.formats.formats`).
     paths : list of path
         The peer's snapshot files, in any order (sorted by their time).
     spec : CaseSpec

@@ -21,9 +21,9 @@ from compare.cli import main
 from compare.fields import snapshot_to_window
 from grid.snapshot import read_levels
 from interop.athena import athena_units, static_blocks
-from interop.backends import get_backend, guess_format
 from interop.errors import PeerFileError
 from interop.export import export_case
+from interop.formats import get_backend, guess_format
 from interop.importer import import_run
 from interop.measure_mesh import level_boxes, measure, series_row
 

@@ -17,9 +17,9 @@ from cases.derived import rho0
 from cases.ic_particles import make_particles
 from cases.runfolder import read_run, validate_run
 from cases.spec import load_case
-from interop.backends import get_backend, guess_format
 from interop.errors import PeerFileError
 from interop.export import export_case
+from interop.formats import get_backend, guess_format
 from interop.gadget import SWIFT_KERNEL_GAMMA
 from interop.importer import import_run
 from sph.density import H_TOLERANCE, h_factor

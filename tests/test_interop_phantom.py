@@ -14,9 +14,9 @@ import pytest
 from cases.runfolder import read_run, validate_run
 from cases.spec import load_case
 from compare.cli import main
-from interop.backends import get_backend, guess_format
 from interop.errors import PeerFileError
 from interop.export import export_case
+from interop.formats import get_backend, guess_format
 from interop.importer import import_run
 from interop.phantom import G_PHANTOM, phantom_units
 from interop.phantom_format import read_dump
