@@ -5,7 +5,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("cases", "sph", "grid", "runner", "bench", "compare")
+PACKAGES = ("cases", "sph", "grid", "runner", "bench", "interop", "compare")
 #: Every package and the packages it may import (besides itself and third-party code).
 ALLOWED = {
     "cases": set(),
@@ -13,7 +13,8 @@ ALLOWED = {
     "grid": {"cases"},
     "runner": {"cases"},
     "bench": {"cases", "sph", "grid", "runner"},
-    "compare": {"cases", "runner", "sph", "bench"},
+    "interop": {"cases", "sph", "grid"},
+    "compare": {"cases", "runner", "sph", "bench", "interop"},
 }
 
 
