@@ -61,7 +61,9 @@ def merge_tree(rho, threshold, contrast, min_mass, cell_volume):
     component is significant when its peak >= contrast * s and its mass above
     s (sum of its cells' rho * cell_volume) >= min_mass; when two or more
     significant components meet, each becomes (or stays) a fragment.  Returns
-    (n_fragments, peak flat indices (n_fragments,), fragment masses at merge).
+    (n_fragments, peak flat indices (n_fragments,), fragment masses at merge, saddle
+    densities (n_fragments,)).  A fragment's region is the face-connected set of cells
+    denser than its saddle that holds its peak (``threshold`` for an isolated one).
     """
     nx, ny, nz = rho.shape
     flat = rho.ravel()
@@ -74,6 +76,7 @@ def merge_tree(rho, threshold, contrast, min_mass, cell_volume):
     leaves = np.zeros(n, dtype=np.int64)
     out_peaks = []
     out_mass = []
+    out_saddle = []
     nb = np.empty(6, dtype=np.int64)
     for idx in order:
         i = idx // (ny * nz)
@@ -131,6 +134,7 @@ def merge_tree(rho, threshold, contrast, min_mass, cell_volume):
                 leaves[r] = 1
                 out_peaks.append(peak[r])
                 out_mass.append(cmass[r])
+                out_saddle.append(s)
             total_leaves += leaves[r]
             total_mass += cmass[r]
         for e in range(m):
@@ -144,9 +148,12 @@ def merge_tree(rho, threshold, contrast, min_mass, cell_volume):
                 flat[peak[idx]] >= contrast * threshold:
             out_peaks.append(peak[idx])
             out_mass.append(cmass[idx])
+            out_saddle.append(threshold)
     peaks = np.empty(len(out_peaks), dtype=np.int64)
     masses = np.empty(len(out_mass))
+    saddles = np.empty(len(out_saddle))
     for e in range(len(out_peaks)):
         peaks[e] = out_peaks[e]
         masses[e] = out_mass[e]
-    return len(out_peaks), peaks, masses
+        saddles[e] = out_saddle[e]
+    return len(out_peaks), peaks, masses, saddles

@@ -29,12 +29,14 @@ DEFAULT_MIN_MASS = 2e-3 * M_SUN
 
 @dataclass(frozen=True)
 class Fragments:
-    """Fragments found in a field: count, peak positions (n, 3) [cm], peak densities, masses."""
+    """Fragments found in a field: count, peak positions (n, 3) [cm], peak densities,
+    masses [g] and saddle densities [g/cm^3] (the density of each fragment's boundary)."""
 
     count: int
     positions: np.ndarray
     peak_density: np.ndarray
     mass: np.ndarray
+    saddle: np.ndarray | None = None
 
 
 def find_fragments(rho: np.ndarray, window: Window, threshold: float = DEFAULT_THRESHOLD,
@@ -43,11 +45,11 @@ def find_fragments(rho: np.ndarray, window: Window, threshold: float = DEFAULT_T
     """Fragments of a density field on a :class:`Window` (rho shape = window.cells, g/cm^3)."""
     if rho.shape != tuple(window.cells):
         raise ValueError(f"field shape {rho.shape} does not match the window {window.cells}")
-    n, peaks, masses = merge_tree(np.ascontiguousarray(rho, dtype=np.float64), threshold,
+    n, peaks, masses, saddles = merge_tree(np.ascontiguousarray(rho, dtype=np.float64), threshold,
                                   contrast, min_mass, window.dx**3)
     ijk = np.column_stack(np.unravel_index(peaks, rho.shape)) if n else np.zeros((0, 3), int)
     pos = window.lower + (ijk + 0.5) * window.dx
-    return Fragments(n, pos, rho.ravel()[peaks], masses)
+    return Fragments(n, pos, rho.ravel()[peaks], masses, saddles)
 
 
 def fragments_in_snapshot(path: str | Path, window: Window, **params) -> Fragments:

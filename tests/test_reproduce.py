@@ -86,29 +86,40 @@ def test_local_peak(tmp_path):
     assert cl.local_peak(read_run(_series(tmp_path / "b", "grid"))) is None
 
 
+def _row(rows, claim_id):
+    return next(r for r in rows if r.id == claim_id)
+
+
 def test_lag_claim_agrees_and_disagrees(tmp_path):
     grid = read_run(_series(tmp_path / "g", "grid", peak=True))
     near = read_run(_series(tmp_path / "s1", "sph", shift=0.02))
     far = read_run(_series(tmp_path / "s2", "sph", shift=0.06))
-    ok = cl.sph_claims({"grid": grid, "sph-high": near})
-    bad = cl.sph_claims({"grid": grid, "sph-high": far})
-    assert ok[0].verdict == "agree" and "+0.020" in ok[0].measured
-    assert bad[0].verdict == "disagree"
-    assert ok[1].verdict == "agree"  # the synthetic SPH run has no 1.12 peak
-    peaked = cl.sph_claims({"grid": grid, "sph-high": grid})
-    assert peaked[1].verdict == "disagree"
+    ok = cl.claims_with("sph-", {"grid": grid, "sph-high": near})
+    bad = cl.claims_with("sph-", {"grid": grid, "sph-high": far})
+    lag = _row(ok, "sph-lag")
+    assert lag.verdict == "agree" and "+0.020" in lag.measured
+    # the synthetic grid's 1.12 t_ff bump (x4) crosses 1e-14 early: that setting flips it
+    assert lag.robustness == "fragile (3 of 4)" and lag.flips == ["rho_fragment=1e-14"]
+    assert _row(bad, "sph-lag").verdict == "disagree"
+    assert _row(ok, "sph-no-peak").verdict == "agree"  # the synthetic SPH run has no peak
+    peaked = cl.claims_with("sph-", {"grid": grid, "sph-high": grid})
+    assert _row(peaked, "sph-no-peak").verdict == "disagree"
 
 
 def test_grid_phase_claims(tmp_path):
-    rows = cl.grid_claims({"grid": read_run(_series(tmp_path / "g", "grid", peak=True))})
-    assert rows[1].verdict == "agree" and "1.12" in rows[1].measured
-    # synthetic rho_cen rises 1 dex per 0.05 t_ff: not quasi-static
-    assert rows[2].verdict == "disagree"
+    rows = cl.claims_with("grid-", {"grid": read_run(_series(tmp_path / "g", "grid",
+                                                              peak=True))})
+    peak = _row(rows, "grid-peak")
+    assert peak.verdict == "agree" and "1.12" in peak.measured
+    # synthetic rho_cen rises 1 dex per 0.05 t_ff: not quasi-static at any setting
+    qs = _row(rows, "grid-quasi-static")
+    assert qs.verdict == "disagree" and qs.robustness == "robust disagree"
 
 
 def test_missing_runs_are_not_run_rows():
     rows = cl.all_claims({}, None)
     assert rows and all(r.verdict == "not run" for r in rows)
+    assert all(r.robustness == "not run" for r in rows)
     assert "| not run |" in cl.claims_markdown(rows)
 
 
@@ -171,5 +182,5 @@ def test_a_claim_whose_event_never_happens_disagrees(tmp_path):
     """Runs that exist but never reach the event are a disagreement, not 'not run'."""
     grid = read_run(write_run(tmp_path / "g", "grid", t_end=1.1))  # stops below 1e-13
     sph = read_run(_series(tmp_path / "s", "sph", shift=0.02))
-    row = cl.sph_claims({"grid": grid, "sph-high": sph})[0]
+    row = _row(cl.claims_with("sph-", {"grid": grid, "sph-high": sph}), "sph-lag")
     assert row.verdict == "disagree" and "grid never reached" in row.measured
