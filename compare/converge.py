@@ -317,11 +317,15 @@ def converge(case: str, overrides: list[str], sph_n: list[int], grid_levels: lis
         print("converge: no run produced a series", file=stream)
         return 1
     rows = study_table(runs)
-    table_dataset(rows).to_netcdf(out / "convergence.nc", engine="h5netcdf")
-    text = format_study(rows)
+    from .reference_study import write_study_references
+
+    ref_text, ref_ds = write_study_references(runs, out / "speed_accuracy.png")
+    table_dataset(rows).merge(ref_ds).to_netcdf(out / "convergence.nc", engine="h5netcdf")
+    text = format_study(rows) + "\n\n" + ref_text
     (out / "convergence.txt").write_text(text + "\n")
-    plot_speed_accuracy(rows, out / "speed_accuracy.png")
+    plot_speed_accuracy(rows, out / "speed_accuracy_self.png")
     print(text, file=stream)
     print(f"\nwrote {out / 'convergence.nc'}, {out / 'convergence.txt'}, "
-          f"{out / 'speed_accuracy.png'}", file=stream)
+          f"{out / 'speed_accuracy.png'} (against the reference), "
+          f"{out / 'speed_accuracy_self.png'} (against each method's finest run)", file=stream)
     return 0 if all(c == 0 for c in results.values()) else 1
