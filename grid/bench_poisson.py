@@ -3,8 +3,12 @@
 :func:`bench_poisson` times the PETSc multigrid (:class:`grid.poisson.NestedPoisson`)
 on one level of 64^3 and 128^3 cells and on the nested bb93 hierarchy
 (64^3 + 4 x 128x128x64) for a uniform sphere, measures its error against the
-analytic potential, and times scipy's conjugate gradients on the same matrix
-and right-hand side in the same run.
+analytic potential, and times the peers a user would pick instead on the same
+matrix and right-hand side, at the same tolerance (||b - A phi||_2 <= 1e-8 ||b||_2),
+in the same run: scipy's unpreconditioned conjugate gradients (the baseline),
+pyamg's smoothed-aggregation algebraic multigrid as a CG preconditioner, and PETSc's
+CG with its algebraic multigrid GAMG.  Each peer's set-up (hierarchy build) and solve
+are timed apart; the JSON names every peer and the settings tried.
 
 The density/potential pairs (uniform sphere, Gaussian) are used by the tests too.
 """
@@ -22,6 +26,10 @@ from cases.units import M_SUN, G
 
 from .poisson_fft import laplacian_matrix, solve_scipy_cg
 from .poisson_kernels import poisson_rhs
+
+#: Relative residual every solver stops at, ||b - A phi||_2 <= PEER_RTOL ||b||_2 (the
+#: multigrid's own tolerance, grid.poisson.RTOL).
+PEER_RTOL = 1e-8
 
 
 def cell_centres(geometry: LevelGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -183,14 +191,29 @@ def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
     }
     if reference:
         ref_seconds, ref_iters, ref_diff = 0.0, [], 0.0
+        matrices, rhss = [], []
         for lv, g in enumerate(geometries):
             rhs = poisson_rhs(rho[lv], 4.0 * np.pi * G * g.dx**2,
                               solver.boundary_faces[lv], solver.codes)
             matrix = laplacian_matrix(g.shape, solver.codes)
-            ref_phi, ref = solve_scipy_cg(matrix, rhs, rtol=1e-8)
+            matrices.append(matrix)
+            rhss.append(np.ascontiguousarray(rhs, dtype=np.float64).ravel())
+            ref_phi, ref = solve_scipy_cg(matrix, rhs, rtol=PEER_RTOL)
             ref_seconds += ref["seconds"]
             ref_iters.append(ref["iterations"])
             ref_diff = max(ref_diff, _rel_error(ref_phi, phi[lv]))
+        peers = _peers(matrices, rhss, phi, PEER_RTOL)
+        peers["scipy_cg"] = {"available": True, "settings": "scipy.sparse.linalg.cg, no "
+                             f"preconditioner, rtol={PEER_RTOL:g}, zero guess",
+                             "setup_seconds": 0.0, "seconds": ref_seconds,
+                             "iterations": ref_iters, "rel_difference": ref_diff}
+        for p in peers.values():
+            if p["available"]:
+                p["speedup_vs_peer_solve"] = p["seconds"] / seconds
+                p["speedup_vs_peer_setup_and_solve"] = (p["seconds"] + p["setup_seconds"]) / (
+                    seconds + build)
+        out["peers"] = peers
+        out["peers_tried"] = {k: p["settings"] for k, p in peers.items()}
         out.update({
             "reference": "scipy.sparse.linalg.cg, no preconditioner, same matrix and b",
             "reference_seconds": ref_seconds,
@@ -199,6 +222,89 @@ def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
             "speedup_vs_reference": ref_seconds / seconds,
         })
     solver.close()
+    return out
+
+
+def _residual(matrix, b: np.ndarray, x: np.ndarray) -> float:
+    return float(np.linalg.norm(b - matrix @ x) / np.linalg.norm(b))
+
+
+def peer_pyamg(matrix, b: np.ndarray, rtol: float) -> dict:
+    """pyamg smoothed aggregation (default settings) as the preconditioner of CG."""
+    try:
+        import pyamg
+    except ImportError:
+        return {"available": False, "settings": "pyamg not installed (the bench extra)"}
+    start = time.perf_counter()
+    ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric")
+    setup = time.perf_counter() - start
+    residuals: list[float] = []
+    start = time.perf_counter()
+    x = ml.solve(b, tol=rtol, accel="cg", maxiter=500, residuals=residuals)
+    seconds = time.perf_counter() - start
+    return {"available": True, "version": pyamg.__version__,
+            "settings": "smoothed_aggregation_solver(symmetry='symmetric'), "
+                        f"solve(accel='cg', tol={rtol:g}) from a zero guess",
+            "setup_seconds": setup, "seconds": seconds, "iterations": len(residuals) - 1,
+            "levels": len(ml.levels), "rel_residual": _residual(matrix, b, x), "x": x}
+
+
+def peer_petsc_gamg(matrix, b: np.ndarray, rtol: float) -> dict:
+    """PETSc CG with GAMG (its algebraic multigrid, default settings), the same norm and
+    tolerance as the geometric multigrid (unpreconditioned residual)."""
+    from petsc4py import PETSc
+
+    a = PETSc.Mat().createAIJ(size=matrix.shape, csr=(matrix.indptr.astype(PETSc.IntType),
+                                                      matrix.indices.astype(PETSc.IntType),
+                                                      matrix.data), comm=PETSc.COMM_SELF)
+    a.assemble()
+    a.setOption(PETSc.Mat.Option.SPD, True)
+    ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+    ksp.setOperators(a)
+    ksp.setType(PETSc.KSP.Type.CG)
+    ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+    ksp.setTolerances(rtol=rtol, atol=0.0, max_it=500)
+    ksp.getPC().setType(PETSc.PC.Type.GAMG)
+    vb = PETSc.Vec().createWithArray(np.ascontiguousarray(b), comm=PETSc.COMM_SELF)
+    vx = vb.duplicate()
+    vx.set(0.0)
+    start = time.perf_counter()
+    ksp.setUp()
+    setup = time.perf_counter() - start
+    start = time.perf_counter()
+    ksp.solve(vb, vx)
+    seconds = time.perf_counter() - start
+    x = vx.getArray().copy()
+    out = {"available": True, "version": ".".join(map(str, PETSc.Sys.getVersion())),
+           "settings": f"KSP cg + PC gamg (defaults), unpreconditioned norm, rtol={rtol:g}, "
+                       "zero guess",
+           "setup_seconds": setup, "seconds": seconds,
+           "iterations": int(ksp.getIterationNumber()),
+           "converged_reason": int(ksp.getConvergedReason()),
+           "rel_residual": _residual(matrix, b, x), "x": x}
+    for obj in (ksp, a, vb, vx):
+        obj.destroy()
+    return out
+
+
+def _peers(matrices, rhss, phis, rtol: float) -> dict:
+    """Every peer on every level's matrix: summed times, iterations per level and the
+    largest relative difference from the multigrid's potential."""
+    out = {}
+    for name, fn in (("pyamg_sa_cg", peer_pyamg), ("petsc_gamg_cg", peer_petsc_gamg)):
+        runs = [fn(m, b, rtol) for m, b in zip(matrices, rhss)]
+        if not runs[0]["available"]:
+            out[name] = {"available": False, "settings": runs[0]["settings"]}
+            continue
+        out[name] = {
+            "available": True, "version": runs[0]["version"], "settings": runs[0]["settings"],
+            "setup_seconds": sum(r["setup_seconds"] for r in runs),
+            "seconds": sum(r["seconds"] for r in runs),
+            "iterations": [r["iterations"] for r in runs],
+            "rel_residual": max(r["rel_residual"] for r in runs),
+            "rel_difference": max(_rel_error(r["x"].reshape(p.shape), p)
+                                  for r, p in zip(runs, phis)),
+        }
     return out
 
 

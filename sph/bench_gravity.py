@@ -9,10 +9,14 @@ about N_neigh = 50 particles lie within 2h).  For each set:
 * our ``build_tree`` + ``tree_gravity`` (eps = h, default theta) against
   ``direct_gravity`` on a subsample of targets: RMS and 99th-percentile
   relative force error, and seconds per call (tree build included);
-* pytreegrav (``Accel``, quadrupole moments, M4 softening with support 2h)
-  at the largest opening angle among ``PEER_THETAS`` whose RMS error against
-  its own brute-force sum is no worse than ours; seconds per call (its tree
-  build included) and the ratio.
+* pytreegrav (``Accel``, M4 softening with support 2h) at its best settings: with
+  quadrupole moments on and off, and parallel on and off when more than one thread
+  is given, each swept over ``PEER_THETAS`` (RMS error against its own brute-force
+  sum and seconds per call, tree build included).  For every setting the peer's time
+  at OUR RMS error is interpolated along its theta sweep (log time against log
+  error, between the two thetas that bracket our error); the fastest setting is the
+  peer, and its two bracketing thetas are timed again alternately with ours.  The
+  JSON lists every setting tried with its sweep.
 
 Times are the best of ``repeats`` calls, made alternately for the two codes,
 on the same numba thread count in the same process (the machine may be
@@ -104,30 +108,71 @@ def _bench_one(pos, mass, repeats: int, threads: int) -> dict:
     peer_ref[rows] = pytreegrav.AccelTarget(pos[rows], pos, mass, softening_target=soft[rows],
                                             softening_source=soft, G=G, method="bruteforce",
                                             parallel=threads > 1)
+    configs = [(q, par) for q in (True, False) for par in ((True, False) if threads > 1
+                                                           else (False,))]
+    sweeps = {}
+    for quad, par in configs:
+        def peer(theta, quad=quad, par=par):
+            return pytreegrav.Accel(pos, mass, soft, G=G, theta=theta, parallel=par,
+                                    method="tree", quadrupole=quad)
 
-    def peer(theta):
-        return pytreegrav.Accel(pos, mass, soft, G=G, theta=theta, parallel=threads > 1,
-                                method="tree", quadrupole=True)
-
-    peer(0.7)  # compile
-    tried = []
-    chosen = None
-    for theta in PEER_THETAS:
-        p_rms, p_p99 = _errors(peer(theta), peer_ref, rows)
-        tried.append({"theta": theta, "rms_error": p_rms})
-        if p_rms <= rms:
-            chosen = (theta, p_rms, p_p99)
-            break
-    if chosen is None:
-        chosen = (PEER_THETAS[-1], p_rms, p_p99)
-    seconds, peer_seconds = _best_times_interleaved([ours, lambda: peer(chosen[0])], repeats)
+        peer(0.7)  # compile
+        pts = []
+        for theta in PEER_THETAS:
+            t0 = time.perf_counter()
+            acc_p = peer(theta)
+            dt = time.perf_counter() - t0
+            p_rms, p_p99 = _errors(acc_p, peer_ref, rows)
+            pts.append({"theta": theta, "rms_error": p_rms, "p99_error": p_p99, "seconds": dt})
+        sweeps[(quad, par)] = (peer, pts, _at_accuracy(pts, rms))
+    best = min(sweeps, key=lambda k: sweeps[k][2]["seconds"] if sweeps[k][2] else np.inf)
+    peer, pts, match = sweeps[best]
+    if match is None:  # no setting reaches our error within the sweep: its finest theta
+        finest = min(pts, key=lambda p: p["rms_error"])
+        times = _best_times_interleaved([ours, lambda: peer(finest["theta"])], repeats)
+        seconds, peer_seconds = times
+        peer_theta, peer_rms, met = finest["theta"], finest["rms_error"], False
+    else:
+        a, b = match["bracket"]
+        seconds, ta, tb = _best_times_interleaved([ours, lambda: peer(a["theta"]),
+                                                   lambda: peer(b["theta"])], repeats)
+        peer_seconds = _interp_loglog(rms, a["rms_error"], b["rms_error"], ta, tb)
+        peer_theta = _interp_loglog(rms, a["rms_error"], b["rms_error"], a["theta"],
+                                    b["theta"])
+        peer_rms, met = rms, True
     return {
         "n": n, "theta": DEFAULT_THETA, "rms_error": rms, "p99_error": p99, "seconds": seconds,
-        "peer": "pytreegrav.Accel(quadrupole=True)", "peer_theta": chosen[0],
-        "peer_rms_error": chosen[1], "peer_p99_error": chosen[2], "peer_seconds": peer_seconds,
-        "peer_meets_accuracy": chosen[1] <= rms, "peer_thetas_tried": tried,
+        "peer": f"pytreegrav.Accel(quadrupole={best[0]}, parallel={best[1]})",
+        "peer_theta": peer_theta, "peer_rms_error": peer_rms, "peer_seconds": peer_seconds,
+        "peer_meets_accuracy": met,
+        "peer_time_at_our_accuracy": ("interpolated (log-log) between the thetas bracketing "
+                                      "our RMS error" if met else "not reached: peer's finest "
+                                      "theta timed"),
+        "peer_settings_tried": [
+            {"quadrupole": q, "parallel": par, "sweep": sweeps[(q, par)][1],
+             "seconds_at_our_accuracy": (sweeps[(q, par)][2] or {}).get("seconds")}
+            for q, par in configs],
         "speedup_vs_peer": peer_seconds / seconds,
     }
+
+
+def _interp_loglog(x, x0, x1, y0, y1):
+    """y at x on the straight line through (x0, y0), (x1, y1) in log-log."""
+    if x0 == x1:
+        return float(y0)
+    f = (np.log(x) - np.log(x0)) / (np.log(x1) - np.log(x0))
+    return float(np.exp(np.log(y0) + f * (np.log(y1) - np.log(y0))))
+
+
+def _at_accuracy(pts: list[dict], target: float) -> dict | None:
+    """The sweep's seconds at RMS error ``target`` (log-log between the two points whose
+    errors bracket it, sweep ordered by theta) and that bracket; None if not bracketed."""
+    for a, b in zip(pts[:-1], pts[1:]):
+        lo, hi = sorted((a["rms_error"], b["rms_error"]))
+        if lo <= target <= hi:
+            return {"seconds": _interp_loglog(target, a["rms_error"], b["rms_error"],
+                                              a["seconds"], b["seconds"]), "bracket": (a, b)}
+    return None
 
 
 def _bench_neighbours(pos, repeats: int, threads: int) -> dict:
