@@ -193,6 +193,7 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     qs = [q for q in (quantities or quantity_names())
           if any(e.value is not None for e in est[q].values())]
@@ -222,6 +223,7 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
             for xi, yi, lab in pts:
                 ax.annotate(lab, (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_title(f"|{q} - ref| [{unit(q)}]", fontsize=8)
         ax.set_xlabel("CPU seconds", fontsize=8)
         ax.grid(alpha=0.3)
