@@ -207,11 +207,11 @@ def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
                              f"preconditioner, rtol={PEER_RTOL:g}, zero guess",
                              "setup_seconds": 0.0, "seconds": ref_seconds,
                              "iterations": ref_iters, "rel_difference": ref_diff}
+        # solve against solve (set-ups are reported apart: ours, build_seconds, holds the
+        # first call's compilation)
         for p in peers.values():
             if p["available"]:
                 p["speedup_vs_peer_solve"] = p["seconds"] / seconds
-                p["speedup_vs_peer_setup_and_solve"] = (p["seconds"] + p["setup_seconds"]) / (
-                    seconds + build)
         out["peers"] = peers
         out["peers_tried"] = {k: p["settings"] for k, p in peers.items()}
         out.update({
