@@ -65,7 +65,7 @@ def bb93_low(tmp_path_factory):
 
 def test_bb93_methods_agree_through_expansion_and_recollapse(bb93_low):
     """Empirical bounds (no analytic estimate exists for two methods at these low
-    resolutions): measured at this resolution (commit 7d0dad1 and before), rho_max differs
+    resolutions): as measured at this resolution when the test was written, rho_max differs
     by <= 0.05 dex to 1.0 t_ff and 0.12 dex at 1.0-1.1 t_ff, rho_cen by <= 0.08 dex to
     1.1 t_ff; the bounds 0.08 / 0.2 / 0.12 dex leave the code inside them by a factor
     1.6 / 1.7 / 1.5.  They guard against regressions, they are not a claim of accuracy:
