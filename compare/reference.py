@@ -157,7 +157,7 @@ def combine(a: Estimate, b: Estimate) -> Reference:
         e = have[0]
         return Reference(q, e.value, e.uncertainty, False, (e.method,),
                          f"from {e.method} only")
-    ua, ub = (max(e.uncertainty, 1e-300) for e in have)
+    ua, ub = (max(e.uncertainty, 1e-150) for e in have)  # 1/u^2 stays finite
     va, vb = (e.value for e in have)
     if abs(va - vb) <= ua + ub:
         w = np.array([1 / ua**2, 1 / ub**2])

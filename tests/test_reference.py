@@ -114,3 +114,52 @@ def test_combine_with_one_or_no_estimate():
     r = combine(_e("sph", None, None), _e("grid", 1.1, 0.02))
     assert r.value == 1.1 and r.sources == ("grid",) and not r.method_difference
     assert combine(_e("sph", None, None), _e("grid", None, None)).value is None
+
+
+def _study(tmp_path, grid_offset):
+    """SPH at N = 1e4, 2e4, 4e4 whose t(1e-15) = 1.1 + 0.05 (h/h_1e4)^2 and grids with
+    0, 1, 2 subgrids whose t(1e-15) = 1.1 + grid_offset + 0.03 (dx/dx_L0): exact power
+    laws in each method's resolution length (synthetic_runs: log rho_max rises 20 dex per
+    t_ff, so a time shift moves every crossing by the same amount)."""
+    from synthetic_runs import SPEC, write_run
+
+    from cases.runfolder import read_run
+    from compare.reference_study import resolution_length
+
+    runs = []
+    for n in (10000, 20000, 40000):
+        spec = SPEC.replace(**{"sph.n_particles": n})
+        shift = 0.05 * (10000 / n) ** (2 / 3)
+        runs.append(read_run(write_run(tmp_path / f"s{n}", "sph", shift=shift, spec=spec)))
+    for lev in (0, 1, 2):
+        spec = SPEC.replace(**{"grid.levels": lev})
+        r0 = read_run(write_run(tmp_path / f"probe{lev}", "grid", spec=spec))
+        dx = resolution_length(r0) / (SPEC.grid.box * SPEC.cloud.radius / SPEC.grid.base_cells)
+        runs.append(read_run(write_run(tmp_path / f"g{lev}", "grid",
+                                       shift=grid_offset + 0.03 * dx, spec=spec)))
+    return runs
+
+
+def test_study_references_recover_the_limits_and_flag_a_method_difference(tmp_path):
+    """End to end on synthetic runs: each method's limit of t(1e-15) is recovered with its
+    order (SPH 2 in h = R N^-1/3, grid 1 in dx; the crossing is interpolated exactly, so
+    the bound is the root finder's), the references agree when the limits do, and a
+    0.1 t_ff offset of the grid's limit is a difference of method: the GCIs (bands on
+    the finest runs' errors) are 1.25 x 0.0118 / (2^(2/3) - 1) = 0.025 for SPH and
+    1.25 x 0.00375 / (2 - 1) = 0.0047 for the grid, 0.03 together."""
+    from compare.reference_study import estimates, references, write_study_references
+
+    est = estimates(_study(tmp_path / "a", 0.0))
+    e = est["t(1e-15)"]
+    assert e["sph"].value == pytest.approx(1.1, abs=1e-7) and e["sph"].order == pytest.approx(2)
+    assert e["grid"].value == pytest.approx(1.1, abs=1e-7) and e["grid"].order == pytest.approx(1)
+    ref = references(est)["t(1e-15)"]
+    assert not ref.method_difference and ref.value == pytest.approx(1.1, abs=1e-7)
+    assert est["t(1e-15)"]["grid"].uncertainty == pytest.approx(1.25 * 0.00375, rel=1e-6)
+    runs = _study(tmp_path / "b", 0.1)
+    ref = references(estimates(runs))["t(1e-15)"]
+    assert ref.method_difference
+    text, ds = write_study_references(runs, tmp_path / "chart.png")
+    assert "METHOD DIFFERENCE" in text and (tmp_path / "chart.png").stat().st_size > 10_000
+    assert int(ds["method_difference"].sel(quantity="t(1e-15)")) == 1
+    ds.to_netcdf(tmp_path / "ref.nc", engine="h5netcdf")
