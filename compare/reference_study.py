@@ -227,7 +227,8 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
         ax.set_title(f"|{q} - ref| [{unit(q)}]", fontsize=8)
         ax.set_xlabel("CPU seconds", fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
     for ax in axes.ravel()[len(qs):]:
         ax.axis("off")
     fig.suptitle("error against the other method's Richardson extrapolation (independent of "
