@@ -148,7 +148,7 @@ def _count(n: int | None) -> str:
     return "- fragments" if n is None else f"{n} fragment{'' if n == 1 else 's'}"
 
 
-@lru_cache(maxsize=3)
+@lru_cache(maxsize=4)
 def _field(path: str, mtime: float, radius: float, fraction: float, cells: int):
     """A snapshot's density on the window |x|, |y| < fraction R of ``cells`` cells."""
     window = default_window(radius, cells, fraction)
@@ -483,7 +483,10 @@ def settings(defn: ClaimDef) -> list[tuple[str, dict]]:
     """(label, parameters) of the nominal definition and of every one-at-a-time change."""
     nom = defn.nominal()
     out = [("nominal", nom)]
-    for name, par in defn.params.items():
+    # the window last: every other setting reuses the nominal window's deposited field
+    names = sorted(defn.params, key=lambda k: k == "window")
+    for name in names:
+        par = defn.params[name]
         for v in par.values:
             if v != par.nominal:
                 out.append((f"{name}={_show(v)}", {**nom, name: v}))
