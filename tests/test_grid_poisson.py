@@ -518,3 +518,21 @@ def test_bench_poisson_quick():
     assert out["cells"] == 32**3
     assert out["iterations"] <= 10
     assert out["reference_rel_difference"] < 1e-6
+
+
+def test_bench_poisson_peers_at_the_same_tolerance():
+    """Every peer (scipy CG, pyamg SA-CG, PETSc GAMG-CG) is run on the same matrix and
+    right-hand side and stops at ||b - A x|| <= 1e-8 ||b|| (the recomputed residual may
+    exceed it by round-off: bound 1.1e-8).  Their potentials differ from ours by at most
+    kappa(A) x 2e-8: kappa of the 32^3 Laplacian is ~(4/pi^2) 33^2 = 441, so < 1e-5."""
+    out = bench_poisson(cells=32)
+    peers = out["peers"]
+    assert set(out["peers_tried"]) == {"scipy_cg", "pyamg_sa_cg", "petsc_gamg_cg"}
+    for name, p in peers.items():
+        if not p["available"]:
+            pytest.skip(f"{name}: {p['settings']}")
+        assert "1e-08" in p["settings"], name
+        assert p["rel_difference"] < 1e-5, name
+        assert p["speedup_vs_peer_solve"] > 0
+    for name in ("pyamg_sa_cg", "petsc_gamg_cg"):
+        assert peers[name]["rel_residual"] <= 1.1e-8, name
