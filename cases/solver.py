@@ -221,6 +221,11 @@ class SnapshotFormat:
         """The mass in the snapshot [g]."""
         raise NotImplementedError
 
+    def elements(self, path: str | Path) -> dict[str, np.ndarray]:
+        """The snapshot's mass elements (particles, or the cells no finer level covers):
+        ``pos`` (M, 3) [cm], ``mass`` (M,) [g], ``rho`` (M,) [g/cm^3]."""
+        raise NotImplementedError
+
 
 @dataclass(frozen=True)
 class SolverEntry:
@@ -253,6 +258,9 @@ class SolverEntry:
         Display order in tables and option lists (lowest first).
     options : tuple of BuildOption
         Keywords of ``build`` the command line offers.
+    resolution_length : callable or None
+        ``resolution_length(spec) -> float``: the method's resolution length [cm], the h
+        of a Richardson extrapolation over its resolution sequence (None: none).
     """
 
     name: str
@@ -267,6 +275,7 @@ class SolverEntry:
     reference_rank: int = 10
     order: int = 10
     options: tuple[BuildOption, ...] = ()
+    resolution_length: Callable[[CaseSpec], float] | None = None
 
     def resolution_value(self, spec: CaseSpec) -> float:
         """The numeric resolution of a run of this method on ``spec`` (its axis key)."""

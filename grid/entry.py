@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cases.derived import grid_cell_count, grid_memory_bytes
+from cases.derived import grid_cell_count, grid_memory_bytes, level_cell_sizes
 from cases.solver import BuildOption, Guard, ResolutionAxis, SolverEntry
 
 from .snapshot import GridSnapshots
@@ -19,6 +19,11 @@ def build(spec, **options):
 
 def _memory(spec) -> int:
     return grid_memory_bytes(grid_cell_count(spec))
+
+
+def _resolution_length(spec) -> float:
+    """The finest level's cell size [cm]."""
+    return float(level_cell_sizes(spec)[-1])
 
 
 def _guard_from_series(series, spec):
@@ -47,4 +52,5 @@ ENTRY = SolverEntry(
     options=(BuildOption(name="petsc_options", flag="--petsc-options", metavar="OPTS",
                          help='PETSc options for the grid Poisson solver, e.g. '
                               '"-grav_ksp_monitor" (PETSC_OPTIONS works too)'),),
+    resolution_length=_resolution_length,
 )

@@ -171,6 +171,29 @@ class GridSnapshots(SnapshotFormat):
         j = sample_levels(levels, window.points(), "J").reshape(window.cells)
         return j / spec.grid.heating_eta
 
+    def elements(self, path) -> dict[str, np.ndarray]:
+        """Every cell no finer level covers: centre, mass rho dx^3, density; with the
+        equatorial mirror each cell also stands for its mirror image below z = 0."""
+        with h5py.File(path, "r") as f:
+            mirror = bool(f.attrs.get("mirror_z", 0))
+        levels = read_levels(path)
+        pos, mass, rho = [], [], []
+        for k, lev in enumerate(levels):
+            keep = np.ones(lev["rho"].shape, dtype=bool)
+            if k + 1 < len(levels):
+                keep &= ~_covered(lev, levels[k + 1])
+            idx = np.argwhere(keep)
+            pos.append(lev["origin"] + (idx + 0.5) * lev["dx"])
+            rho.append(lev["rho"][keep])
+            mass.append(lev["rho"][keep] * lev["dx"] ** 3)
+        out = {"pos": np.concatenate(pos), "mass": np.concatenate(mass),
+               "rho": np.concatenate(rho)}
+        if mirror:
+            below = out["pos"] * np.array([1.0, 1.0, -1.0])
+            out = {"pos": np.concatenate([out["pos"], below]),
+                   "mass": np.tile(out["mass"], 2), "rho": np.tile(out["rho"], 2)}
+        return out
+
     def total_mass(self, path) -> float:
         """Sum of rho dx^3 over the cells no finer level covers (times 2 with the
         equatorial mirror) [g]."""

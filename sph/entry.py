@@ -19,6 +19,11 @@ def _memory(spec) -> int:
     return sph_memory_bytes(spec.sph.n_particles, spec.sph.n_neigh)
 
 
+def _resolution_length(spec) -> float:
+    """R N^(-1/3) [cm]: the mean particle spacing, which h follows."""
+    return spec.cloud.radius * spec.sph.n_particles ** (-1.0 / 3.0)
+
+
 def _guard_from_series(series, spec):
     """rho_max / rho_crit per row of an older series without ``guard_ratio``."""
     rc = series.attrs.get("rho_crit")
@@ -40,4 +45,5 @@ ENTRY = SolverEntry(
                         help="SPH particle numbers, e.g. 1e4,2e4,4e4"),
     memory_bytes=_memory, snapshots=SphSnapshots(), guard=GUARD,
     style={"lw": 1.3}, marker="o", reference_rank=1, order=0,
+    resolution_length=_resolution_length,
 )

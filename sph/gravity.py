@@ -24,7 +24,7 @@ eps = h, ``tests/test_sph_gravity.py``): at the default ``theta = 0.5``,
 4.5e-4 on a uniform sphere and 1.4e-4 on an r^-2 sphere (99th percentile
 1.2e-3 and 3.7e-4); the error scales about as ``theta^3`` (uniform sphere:
 2.1e-4 at 0.4, 8.9e-4 at 0.6).  bb93 initial state, N = 8e4: 4.1e-4
-(``sph.bench_gravity``).
+(``bench.gravity``).
 """
 
 from __future__ import annotations

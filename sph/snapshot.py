@@ -167,6 +167,11 @@ class SphSnapshots(SnapshotFormat):
         rho = self.sample(path, window, ("rho",), smoothing)["rho"]
         return rho / float(attrs["rho_crit"])
 
+    def elements(self, path) -> dict[str, np.ndarray]:
+        """The particles: positions, masses and SPH densities."""
+        p = read_particles(path)
+        return {"pos": p["pos"], "mass": p["mass"], "rho": p["rho"]}
+
     def total_mass(self, path) -> float:
         """Sum of the particle masses [g]."""
         with h5py.File(path, "r") as f:
