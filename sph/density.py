@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernel import SUPPORT, dpsi_dh_cubic, dw_dh_cubic, w_cubic
+from .kernel import SUPPORT, w_cubic
 
 #: Relative tolerance of the Newton iteration on h.
 H_TOLERANCE = 1e-6
@@ -47,37 +47,78 @@ def h_factor(n_neigh: int) -> float:
     return 0.5 * (3.0 * n_neigh / (4.0 * math.pi)) ** (1.0 / 3.0)
 
 
+#: fastmath flags of the candidate loops (no nnan/ninf; the loops see no NaN or inf).
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+#: Active particles per block of :func:`solve_h_rho` (one candidate buffer per block).
+BLOCK = 32
+
+
 @njit(cache=True, inline="always")
-def _kernel_sums(i, h, pos, mass, start, count, nbr):
-    """rho(h), drho/dh and sum_j m_j dphi/dh (j != i) for particle i over its candidates.
+def _gather_candidates(i, pos, mass, start, count, nbr, r, m, m_other):
+    """Distances, masses and non-self masses of particle i's candidates into contiguous buffers.
+
+    ``m_other`` is the mass for j != i and 0 for i itself (zeta has no self term).
+    Returns the number of candidates.
+    """
+    n = count[i]
+    s0 = start[i]
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    for k in range(n):
+        j = nbr[s0 + k]
+        dx = pos[j, 0] - xi
+        dy = pos[j, 1] - yi
+        dz = pos[j, 2] - zi
+        r[k] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        m[k] = mass[j]
+        m_other[k] = 0.0 if j == i else mass[j]
+    return n
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _kernel_sums(h, n, r, m, m_other):
+    """rho(h), drho/dh and sum_j m_j dphi/dh (j != i) over ``n`` gathered candidates.
 
     One pass gives all three, so a particle whose h is already converged costs
     a single loop over its candidates.  phi = -psi, so the last sum is >= 0.
+    Branch-free (the kernel pieces are selected per candidate) so the loop
+    vectorises; the sums are those of ``w_cubic``, ``dw_dh_cubic`` and
+    ``dpsi_dh_cubic`` (``sph.kernel``).
     """
     hinv = 1.0 / h
     rho = 0.0
     drho = 0.0
     dphi = 0.0
-    for k in range(start[i], start[i] + count[i]):
-        j = nbr[k]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        q = math.sqrt(dx * dx + dy * dy + dz * dz) * hinv
-        if q < SUPPORT:
-            mj = mass[j]
-            rho += mj * w_cubic(q)
-            drho += mj * dw_dh_cubic(q)
-            if j != i:  # the tree potential has no self term, so neither has zeta
-                dphi -= mj * dpsi_dh_cubic(q)
+    for k in range(n):
+        q = r[k] * hinv
+        inner = q < 1.0
+        inside = q < SUPPORT
+        t = max(SUPPORT - q, 0.0)
+        q2 = q * q
+        w_in = 1.0 - 1.5 * q2 + 0.75 * q2 * q
+        w_out = 0.25 * t * t * t
+        dw_in = q * (-3.0 + 2.25 * q)
+        dw_out = -0.75 * t * t
+        w = w_in if inner else w_out
+        dw = dw_in if inner else dw_out
+        # f - q g of the softened potential (sph.kernel.dpsi_dh_cubic = -(f - q g))
+        fqg_in = 1.4 - q2 * (2.0 - q2 * (1.5 - 0.6 * q))
+        fqg_out = 1.6 - q2 * (4.0 - q * (4.0 - q * (1.5 - 0.2 * q)))
+        fqg = fqg_in if inner else fqg_out
+        fqg = fqg if inside else 0.0
+        rho += m[k] * w
+        drho -= m[k] * (3.0 * w + q * dw)
+        dphi += m_other[k] * fqg
     h3 = h * h * h
     return rho / (math.pi * h3), drho / (math.pi * h3 * h), dphi * hinv * hinv
 
 
 @njit(cache=True, inline="always")
-def _solve_one(i, h0, h_max, pos, mass, start, count, nbr, h_fact, h_min):
+def _solve_one(i, h0, h_max, mass, n, r, m, m_other, h_fact, h_min):
     """Newton-bisection for h_i in (0, h_max]; returns (h, rho, drho/dh, dphi/dh sum, status).
 
+    The candidates of particle i are the ``n`` gathered ones (:func:`_gather_candidates`).
     f(h) = rho_sum(h) - m (h_fact/h)^3 is negative for small h (only the self
     term, m / (pi h^3) < m h_fact^3 / h^3) and positive for large h, so the
     root is bracketed by [lo, hi] with f(lo) < 0 < f(hi).  The returned sums
@@ -95,7 +136,7 @@ def _solve_one(i, h0, h_max, pos, mass, start, count, nbr, h_fact, h_min):
     drho = 0.0
     dphi = 0.0
     for _ in range(MAX_ITERATIONS):
-        rho, drho, dphi = _kernel_sums(i, h, pos, mass, start, count, nbr)
+        rho, drho, dphi = _kernel_sums(h, n, r, m, m_other)
         rho_h = c / (h * h * h)
         f = rho - rho_h
         if f < 0.0:
@@ -147,21 +188,38 @@ def solve_h_rho(pos, mass, h, active, search_radius, start, count, nbr, h_fact, 
     rho, omega, zeta, status : (N,) arrays
         Out: density, grad-h term Omega, gravity grad-h term zeta, status code
         (CONVERGED, NEEDS_LARGER_SEARCH, NOT_CONVERGED).
+
+    Notes
+    -----
+    Each particle's candidate distances and masses are gathered once into
+    contiguous buffers (one set per block of BLOCK particles), so the Newton
+    iterations loop over those instead of over the particle arrays.
     """
-    for a in prange(active.size):
-        i = active[a]
-        hi, r, drho, dphi, st = _solve_one(i, h[i], 0.5 * search_radius[i], pos, mass, start,
-                                           count, nbr, h_fact, h_min)
-        h[i] = hi
-        status[i] = st
-        rho[i] = r
-        if hi <= h_min:
-            omega[i] = 1.0
-            zeta[i] = 0.0
-            continue
-        dh_drho = -hi / (3.0 * r)
-        omega[i] = 1.0 - dh_drho * drho
-        zeta[i] = dh_drho * dphi
+    n_act = active.size
+    for b in prange((n_act + BLOCK - 1) // BLOCK):
+        a0 = b * BLOCK
+        a1 = min(a0 + BLOCK, n_act)
+        longest = 0
+        for a in range(a0, a1):
+            longest = max(longest, count[active[a]])
+        r = np.empty(longest)
+        m = np.empty(longest)
+        m_other = np.empty(longest)
+        for a in range(a0, a1):
+            i = active[a]
+            n = _gather_candidates(i, pos, mass, start, count, nbr, r, m, m_other)
+            hi, rr, drho, dphi, st = _solve_one(i, h[i], 0.5 * search_radius[i], mass, n, r, m,
+                                                m_other, h_fact, h_min)
+            h[i] = hi
+            status[i] = st
+            rho[i] = rr
+            if hi <= h_min:
+                omega[i] = 1.0
+                zeta[i] = 0.0
+                continue
+            dh_drho = -hi / (3.0 * rr)
+            omega[i] = 1.0 - dh_drho * drho
+            zeta[i] = dh_drho * dphi
 
 
 @njit(cache=True, parallel=True)

@@ -42,7 +42,14 @@ from cases.units import CodeUnits
 from . import diagnostics as diag
 from . import snapshot
 from .density import SEARCH_FACTOR, compute_density, h_factor
-from .forces import eos_arrays, hydro_accelerations
+from .forces import (
+    TABLE_COLUMNS,
+    Neighbours,
+    Viscosity,
+    eos_arrays,
+    hydro_accelerations,
+    hydro_table,
+)
 from .gravity import tree_gravity
 from .integrator import BlockState, BlockStepper
 from .neighbours import gather_neighbours, symmetric_neighbours
@@ -149,7 +156,8 @@ class SphSolver:
         self.form = form_code(s.softening, s.epsilon)
         self.eps_fixed = 0.0 if self.form == FORM_KERNEL_H else float(s.epsilon) / u.length
         self.theta = s.theta
-        self.av = np.array([s.av_alpha, s.av_beta, s.courant])
+        self.viscosity = Viscosity(alpha=float(s.av_alpha), beta=float(s.av_beta),
+                                   courant=float(s.courant))
         self.force_factor = s.force_factor
         self.dt_max = dt_max_tff * spec.time.t_ff_quoted / u.time
         self.rho_crit = critical_density(cloud_mass(spec), n, s.n_neigh, spec.eos.cs)
@@ -167,6 +175,8 @@ class SphSolver:
         self.dt_courant = np.zeros(n)
         self.dt_req = np.zeros(n)
         self.ids = np.arange(n, dtype=np.int64)
+        # what the force pair loop reads of each particle (derived; sph.forces.hydro_table)
+        self.table = np.zeros((n, TABLE_COLUMNS))
         self.timing = {"tree_seconds": 0.0, "neighbours_seconds": 0.0, "density_seconds": 0.0,
                        "forces_seconds": 0.0, "gravity_seconds": 0.0}
         self.state = BlockState(pos=pos, vel=vel, acc=np.zeros((n, 3)))
@@ -236,9 +246,9 @@ class SphSolver:
         tree = refresh_tree_h(tree, self.h)
         nbrs = self._symmetric(tree, active, self.h) if grown.any() else cand
         t3b = time.perf_counter()
-        hydro_accelerations(pos, vp, self.mass, self.h, self.rho, self.omega, self.zeta,
-                            self.press, self.cs, active, nbrs[0], nbrs[1], nbrs[2], self.av,
-                            1.0, self.acc_hydro, self.dt_courant)
+        self._refresh_table(active)
+        hydro_accelerations(pos, vp, self.table, active, Neighbours(*nbrs), self.viscosity,
+                            self.acc_hydro, self.dt_courant)
         t4 = time.perf_counter()
         tree_gravity(tree, pos, self.mass, self.h, active, G=1.0, theta=self.theta,
                      form=self.form, eps_fixed=self.eps_fixed, out=(self.acc_grav, self.pot))
@@ -253,6 +263,11 @@ class SphSolver:
         tm["forces_seconds"] += t4 - t3b
         tm["gravity_seconds"] += t5 - t4
         return self.dt_req, nbrs
+
+    def _refresh_table(self, rows) -> None:
+        """Recompute the force loop's per-particle table (``sph.forces.hydro_table``) on ``rows``."""
+        hydro_table(np.ascontiguousarray(rows, dtype=np.int64), self.mass, self.h, self.rho,
+                    self.omega, self.zeta, self.press, self.cs, 1.0, self.table)
 
     # --------------------------------------------------------------- protocol
     @property
@@ -292,6 +307,7 @@ class SphSolver:
         st = self.state
         for name in ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end"):
             setattr(st, name, np.ascontiguousarray(getattr(st, name)[order]))
+        self._refresh_table(np.arange(self.n, dtype=np.int64))
         stp = self.stepper
         stp.dt_req = np.ascontiguousarray(stp.dt_req[order])
         if stp.nbrs is not None:
@@ -428,6 +444,8 @@ class SphSolver:
                 float(state["stepper_dt_top"]))
         self.layout = self._restore_layout(state)
         self.n = self.mass.size
+        self.table = np.zeros((self.n, TABLE_COLUMNS))
+        self._refresh_table(np.arange(self.n, dtype=np.int64))
 
     def _restore_layout(self, state: dict[str, Any]) -> Tree | None:
         """The tree layout saved by :meth:`checkpoint_state` (node data refitted)."""
