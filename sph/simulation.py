@@ -265,7 +265,7 @@ class SphSolver:
         return self.dt_req, nbrs
 
     def _refresh_table(self, rows) -> None:
-        """Recompute the force loop's per-particle table (``sph.forces.hydro_table``) on ``rows``."""
+        """Recompute the force loop's per-particle table (``sph.forces.hydro_table``)."""
         hydro_table(np.ascontiguousarray(rows, dtype=np.int64), self.mass, self.h, self.rho,
                     self.omega, self.zeta, self.press, self.cs, 1.0, self.table)
 
