@@ -125,6 +125,11 @@ def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset, n_row, buf):
     return n
 
 
+#: Candidate leaves per group kept from the count pass for the fill pass (a group with
+#: more walks the tree again).
+LEAF_CAPACITY = 192
+
+
 @njit(cache=True, parallel=True)
 def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, src_pos, src_h,
                             order, start, count, next_node, is_leaf, lo, hi, hmax):
@@ -154,12 +159,18 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
     n_nodes = start.shape[0]
     row_count = np.zeros(m, dtype=np.int64)
     n_groups = group_ptr.shape[0] - 1
+    # the candidate leaves of each group found by the count pass, reused by the fill pass
+    kept = np.empty((n_groups, LEAF_CAPACITY), dtype=np.int64)
+    n_kept = np.empty(n_groups, dtype=np.int64)
     # two passes (count, then fill at the prefix-sum offsets); each group gathers
     # its candidate particles into contiguous rows shared by its members
     for g in prange(n_groups):
         leaves = np.empty(n_nodes, dtype=np.int64)
         nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
                                next_node, is_leaf, lo, hi, hmax, leaves)
+        n_kept[g] = nl
+        if nl <= LEAF_CAPACITY:
+            kept[g, :nl] = leaves[:nl]
         rows, _ = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order, symmetric)
         for t in range(group_ptr[g], group_ptr[g + 1]):
             i = targets[t]
@@ -172,9 +183,13 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
         total += row_count[t]
     nbr = np.empty(total, dtype=np.int64)
     for g in prange(n_groups):
-        leaves = np.empty(n_nodes, dtype=np.int64)
-        nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
-                               next_node, is_leaf, lo, hi, hmax, leaves)
+        nl = n_kept[g]
+        if nl <= LEAF_CAPACITY:
+            leaves = kept[g]
+        else:
+            leaves = np.empty(n_nodes, dtype=np.int64)
+            nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius,
+                                   symmetric, next_node, is_leaf, lo, hi, hmax, leaves)
         rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order,
                                        symmetric)
         buf = np.empty(idx.shape[0], dtype=np.int64)
