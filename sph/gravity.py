@@ -181,10 +181,8 @@ def tree_gravity(tree: Tree, pos, mass, h, active=None, *, G: float, theta: floa
     groups, group_ptr, act = target_groups(tree, act, group_size)
     r_open = opening_radius(tree, theta, criterion)
     gk.grouped_tree_walk(groups, group_ptr, act, pos, np.ascontiguousarray(mass, dtype=np.float64),
-                         h, tree.pos, tree.mass, tree.h, tree.start, tree.count, tree.next_node,
-                         tree.is_leaf, tree.com, tree.node_mass, tree.quad, tree.bmax, r_open,
-                         tree.hmax, tree.lo, tree.hi, tree.cell, int(form), float(eps_fixed),
-                         float(G), acc, pot)
+                         h, tree._replace(size=float(tree.size)), r_open,
+                         gk.GravityLaw(int(form), float(eps_fixed), float(G)), acc, pot)
     return acc, pot
 
 

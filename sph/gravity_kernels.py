@@ -16,6 +16,8 @@ vector, twice the double-precision rate.  The relative error per term is
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
@@ -28,6 +30,15 @@ from .softening import (
     pair_force,
     pair_potential,
 )
+
+
+class GravityLaw(NamedTuple):
+    """The pair law of a walk: softening form code (``sph.softening``), fixed softening
+    length (units of the positions; unused for eps = h) and G."""
+
+    form: int
+    eps_fixed: float
+    G: float
 
 
 @njit(cache=True, inline="always")
@@ -356,9 +367,7 @@ _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
-def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mass, src_h,
-                      start, count, next_node, is_leaf, com, node_mass, quad, bmax, r_open,
-                      hmax, lo, hi, cell, form, eps_fixed, G, acc, pot):
+def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, law, acc, pot):
     """Fill ``acc[i]``, ``pot[i]`` for the targets, one tree walk per target group.
 
     Parameters
@@ -372,12 +381,13 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
     pos, mass, h : (N, 3), (N,), (N,)
         Target positions, masses (for the self term) and smoothing lengths;
         each target must also be a source (the tree was built from them).
-    src_pos, src_mass, src_h, start, ... : tree arrays (``sph.tree.Tree``)
+    tree : sph.tree.Tree
+        The octree (its sorted particles are the sources; ``cell`` scales the
+        far-field sums).
     r_open : (n_nodes,)
         Opening radius of each node (``sph.gravity.opening_radius``).
-    cell : (n_nodes,)
-        Cube side of each node (``Tree.cell``).
-    form, eps_fixed, G : see ``sph.gravity.tree_gravity``
+    law : GravityLaw
+        Softening form, fixed softening length and G (``sph.gravity.tree_gravity``).
     acc, pot : (N, 3), (N,)
         Output, written at the target rows only.
 
@@ -389,6 +399,13 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, src_pos, src_mas
     inner loops branch-free.  ``fastmath`` lets LLVM vectorise them; inputs
     are finite (checked at the front end).
     """
+    form = law.form
+    eps_fixed = law.eps_fixed
+    G = law.G
+    src_pos, src_mass, src_h = tree.pos, tree.mass, tree.h
+    start, count, next_node, is_leaf = tree.start, tree.count, tree.next_node, tree.is_leaf
+    com, node_mass, quad, bmax = tree.com, tree.node_mass, tree.quad, tree.bmax
+    hmax, lo, hi, cell = tree.hmax, tree.lo, tree.hi, tree.cell
     n_nodes = start.shape[0]
     soft2 = eps_fixed * eps_fixed if form == FORM_PLUMMER else 0.0
     m_unit = node_mass[0] if node_mass[0] > 0.0 else 1.0
