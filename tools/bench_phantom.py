@@ -127,7 +127,8 @@ def bench_pair(n: int, until: float, args, out: Path) -> dict:
                                                    str(until), "--format", "phantom", "--out",
                                                    str(ph_dir)], check=True, env=env,
                    cwd=base)
-    env_ph = dict(env, OMP_NUM_THREADS=str(args.threads))
+    env_ph = dict(env, OMP_NUM_THREADS=str(args.threads),
+                  **dict(kv.split("=", 1) for kv in args.phantom_env))
     ph = _timed([args.phantom, "bb93.in"], ph_dir, env_ph, ph_dir / "phantom.out")
     ph["steps"] = _phantom_steps(ph_dir / "phantom.out")
     ph["rho_max"] = _phantom_rho_max(ph_dir, "bb93", every)
@@ -179,6 +180,9 @@ def main(argv=None) -> int:
     p.add_argument("--n", action="append", required=True, metavar="N:T",
                    help="particles and end time [t_ff], e.g. 10000:1.30 (repeatable)")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--phantom-env", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra environment of the Phantom run, e.g. OMP_WAIT_POLICY=PASSIVE "
+                   "(sphgrid sets that itself, sph/__init__.py)")
     p.add_argument("--out", type=Path, default=Path("runs/bench_phantom"))
     p.add_argument("--sphgrid-cmd", dest="sphgrid", action="append", default=[],
                    metavar="LABEL=CMD", help="a labelled sphgrid command (repeatable; "
