@@ -51,3 +51,25 @@ def test_all_particles_by_default():
     start, count, nbr = gather_neighbours(tree, pos, 2.0 * h)
     assert start.shape == (500,) and count.sum() == nbr.size
     assert np.all(start[1:] == np.cumsum(count)[:-1])
+
+
+def test_groups_with_more_candidate_leaves_than_are_kept():
+    """A group whose candidate leaves exceed LEAF_CAPACITY walks the tree again in
+    the fill pass; its lists are still exact (one particle reaches every leaf)."""
+    from sph.neighbour_kernels import LEAF_CAPACITY
+
+    pos, h = _particles(n=6000, seed=5)
+    h[17] = 50.0  # its search radius holds every particle
+    tree = build_tree(pos, np.ones(len(h)), h, leaf_size=6)
+    assert int(tree.is_leaf.sum()) > LEAF_CAPACITY
+    active = np.arange(0, len(h), 7)
+    active = np.union1d(active, [17])
+    for rows, want_of in (
+            (_rows(*gather_neighbours(tree, pos, 2.0 * h, active)),
+             lambda r, i: r < 2.0 * h[i]),
+            (_rows(*symmetric_neighbours(tree, pos, h, active)),
+             lambda r, i: r < 2.0 * np.maximum(h, h[i]))):
+        for i, got in zip(active, rows, strict=True):
+            r = np.linalg.norm(pos - pos[i], axis=1)
+            assert got == set(np.nonzero(want_of(r, i))[0].tolist())
+    assert len(rows[int(np.searchsorted(active, 17))]) == len(h)
