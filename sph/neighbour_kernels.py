@@ -131,8 +131,7 @@ LEAF_CAPACITY = 192
 
 
 @njit(cache=True, parallel=True)
-def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, src_pos, src_h,
-                            order, start, count, next_node, is_leaf, lo, hi, hmax):
+def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, tree):
     """CSR neighbour lists with one tree walk per target group.
 
     Parameters
@@ -147,6 +146,8 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
         Search radius: the gather radius, or ``2 h`` in symmetric mode.
     symmetric : bool
         Accept ``|r_ij| < max(radius_i, 2 h_j)`` instead of ``< radius_i``.
+    tree : sph.tree.Tree
+        The octree (sources: its sorted positions and h).
 
     Returns
     -------
@@ -155,6 +156,9 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
     nbr : (sum(row_count),) int64
         Neighbour indices in the particle numbering of ``build_tree``.
     """
+    src_pos, src_h, order = tree.pos, tree.h, tree.order
+    start, count, next_node, is_leaf = tree.start, tree.count, tree.next_node, tree.is_leaf
+    lo, hi, hmax = tree.lo, tree.hi, tree.hmax
     m = targets.shape[0]
     n_nodes = start.shape[0]
     row_count = np.zeros(m, dtype=np.int64)

@@ -26,8 +26,7 @@ def _grouped(tree: Tree, pos, radius, active, symmetric: bool):
     _, group_ptr, targets, by_slot = target_groups(tree, active, NEIGHBOUR_GROUP_SIZE,
                                                    return_order=True)
     return nk.grouped_neighbour_lists(group_ptr, targets, by_slot, pos, radius, symmetric,
-                                      tree.pos, tree.h, tree.order, tree.start, tree.count,
-                                      tree.next_node, tree.is_leaf, tree.lo, tree.hi, tree.hmax)
+                                      tree._replace(size=float(tree.size)))
 
 
 def _prepare(tree: Tree, pos, active):
