@@ -121,6 +121,9 @@ class Grid:
                         max=1.0)
     mirror_z: bool = _f(False, "", "equatorial mirror symmetry (solve z >= 0 only)",
                         kind=bool)
+    time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
+                              "(each level its own step, docs/grid.md)", kind=str,
+                              choices=("global", "subcycle"))
 
 
 @dataclass(frozen=True)

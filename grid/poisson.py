@@ -485,6 +485,12 @@ class NestedPoisson:
                                   self.geometries[level], self.codes,
                                   mirror_z=self.mirror_z)
 
+    def boundary_values_from(self, level: int, phi_parent: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Face potentials of child ``level`` (>= 1) interpolated from a given parent
+        potential (shape of level - 1) [erg g^-1]."""
+        return interpolated_faces(phi_parent, self.geometries[level - 1],
+                                  self.geometries[level], self.codes, mirror_z=self.mirror_z)
+
     def solve(self, rho_levels) -> list[np.ndarray]:
         """Potentials of all levels.
 
@@ -499,20 +505,44 @@ class NestedPoisson:
             Potential [erg g^-1] per level, same shapes (zero mean if periodic).
         """
         rho_levels = self._check(rho_levels)
-        for lv, (geom, rho) in enumerate(zip(self.geometries, rho_levels)):
-            if self.periodic:
-                rho = rho - rho.mean()
-            faces = self.boundary_values(lv, rho)
-            rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * geom.dx**2, faces, self.codes)
-            try:
-                phi, stats = self.levels[lv].solve(rhs)
-            except PoissonError as exc:
-                raise PoissonError(f"level {lv}: {exc}") from None
-            stats["level"] = lv
-            self.phi[lv] = phi
-            self.boundary_faces[lv] = faces
-            self.last_stats[lv] = stats
+        for lv, rho in enumerate(rho_levels):
+            self.solve_level(lv, rho)
         return [p.copy() for p in self.phi]
+
+    def solve_level(self, lv: int, rho: np.ndarray, faces=None) -> np.ndarray:
+        """Potential of one level from its density and given boundary values.
+
+        Parameters
+        ----------
+        lv : int
+            Level index (0 = base).
+        rho : numpy.ndarray
+            Density [g cm^-3], shape ``geometries[lv].shape``, C-contiguous.
+        faces : tuple of six numpy.ndarray, optional
+            Face potentials [erg g^-1] (:meth:`boundary_values` layout); default: the
+            multipole faces (base) or the faces interpolated from the parent's last
+            potential.  Time refinement passes faces interpolated in time.
+
+        Returns
+        -------
+        numpy.ndarray
+            The potential [erg g^-1] (also kept as ``phi[lv]``; do not modify).
+        """
+        if self.periodic:
+            rho = rho - rho.mean()
+        if faces is None:
+            faces = self.boundary_values(lv, rho)
+        rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * self.geometries[lv].dx**2, faces,
+                          self.codes)
+        try:
+            phi, stats = self.levels[lv].solve(rhs)
+        except PoissonError as exc:
+            raise PoissonError(f"level {lv}: {exc}") from None
+        stats["level"] = lv
+        self.phi[lv] = phi
+        self.boundary_faces[lv] = faces
+        self.last_stats[lv] = stats
+        return phi
 
     def padded(self, level: int) -> np.ndarray:
         """Last potential of ``level`` with one ghost layer, shape (nx+2, ny+2, nz+2).

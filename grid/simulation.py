@@ -253,7 +253,8 @@ class GridSimulation:
                  viscosity: float = 0.1, heating: bool = False, heating_eta: float = 0.5,
                  boundaries=(("outflow", "outflow"),) * 3, gravity: Gravity | None = None,
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
-                 gravity_stats: Callable[[], dict] | None = None):
+                 gravity_stats: Callable[[], dict] | None = None,
+                 time_refinement: str = "global"):
         self.levels = levels
         self.eos = np.asarray(eos, dtype=np.float64)
         self.courant = courant
@@ -267,6 +268,10 @@ class GridSimulation:
         self.g_const = g_const
         self.t_unit = t_unit
         self.case = case
+        if time_refinement not in ("global", "subcycle"):
+            raise ValueError(f"time_refinement = {time_refinement!r}: global | subcycle")
+        self.time_refinement = time_refinement
+        self.subcycler = None  # grid.subcycle.Subcycler, built at the first step
         self.t = 0.0
         self.steps = 0
         self.dt = 0.0
@@ -317,6 +322,8 @@ class GridSimulation:
         """
         big = max(lev.cells for lev in self.levels) >= PARALLEL_MIN_CELLS
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if big else 1)
+        if self.time_refinement == "subcycle" and len(self.levels) > 1:
+            return self._subcycled_step(t_stop)
         t0 = time.perf_counter()
         dt = min(self.time_step(), t_stop - self.t)
         if not dt > 0:
@@ -353,13 +360,39 @@ class GridSimulation:
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
 
+    def _subcycled_step(self, t_stop: float) -> int:
+        """One base-level step with every finer level subcycled (grid.subcycle)."""
+        from .subcycle import Subcycler
+
+        if self.subcycler is None:
+            self.subcycler = Subcycler(self)
+        t_end, cells = self.subcycler.step(t_stop)
+        self.dt = t_end - self.t
+        self.t = t_end
+        self.steps += 1
+        self.rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
+        if self.gravity is not None:
+            self._log_gravity_stats()
+        if self.steps % JEANS_CHECK_EVERY == 0:
+            self._check_jeans()
+        return cells
+
     @property
     def dt_min(self) -> float:
-        """The last (global) time step [s]; the driver compares it with time.dt_floor."""
-        return self.dt if self.steps else math.inf
+        """The last (global) time step [s]; the driver compares it with time.dt_floor.
+        Subcycled: the smallest step any level took in the last base step."""
+        if not self.steps:
+            return math.inf
+        if self.subcycler is not None:
+            return min(self.subcycler.dt)
+        return self.dt
 
     def dt_min_where(self) -> str:
-        """Where the time step is set (one global step over all levels)."""
+        """Where the time step is set (one global step over all levels, or the level
+        with the smallest subcycled step)."""
+        if self.subcycler is not None:
+            k = int(np.argmin(self.subcycler.dt))
+            return f"level {k} (subcycled, {self.subcycler.steps[k]} steps)"
         return f"the global step of all {len(self.levels)} levels"
 
     def check_state(self) -> None:
@@ -429,6 +462,9 @@ class GridSimulation:
                                "mass_outflow": self.mass_outflow, "rho_max": self.rho_max,
                                "jeans_alarm": json.dumps(self.jeans_alarm),
                                "jeans": json.dumps(self._jeans)}
+        if self.subcycler is not None:
+            out["subcycle"] = json.dumps(self.subcycler.state())
+            out.update({f"subcycle_{k}": v for k, v in self.subcycler.face_arrays().items()})
         for k, lev in enumerate(self.levels):
             for name in self.FIELDS:
                 out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
@@ -449,6 +485,13 @@ class GridSimulation:
         for k, lev in enumerate(self.levels):
             for name in self.FIELDS:
                 getattr(lev, name)[...] = state[f"level_{k}_{name}"]
+        if "subcycle" in state and self.time_refinement == "subcycle":
+            from .subcycle import Subcycler
+
+            self.subcycler = Subcycler(self)
+            self.subcycler.restore(json.loads(str(state["subcycle"])),
+                                   {k[len("subcycle_"):]: v for k, v in state.items()
+                                    if k.startswith("subcycle_faces_")})
         if self.poisson is not None:
             self.poisson.restore_warm_start(
                 [state[f"poisson_x_{k}"] for k in range(len(self.levels))])
@@ -474,7 +517,8 @@ class GridSimulation:
         """Grid layout and method parameters for series.nc."""
         return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].n[0],
                 "finest_dx": self.levels[-1].dx, "heating": int(self.heating),
-                "heating_eta": self.heating_eta, "viscosity": self.viscosity}
+                "heating_eta": self.heating_eta, "viscosity": self.viscosity,
+                "time_refinement": self.time_refinement}
 
     def diagnostics(self) -> dict[str, float]:
         """Every series variable (cgs) plus per-level masses, Jeans numbers and outflow."""
@@ -488,6 +532,8 @@ class GridSimulation:
     def progress(self) -> dict[str, Any]:
         """Extra progress fields: dt, Jeans alarm."""
         out: dict[str, Any] = {"dt": f"{self.dt:.3e}"}
+        if self.subcycler is not None:
+            out["substeps"] = "/".join(str(n) for n in self.subcycler.last_counts)
         if self._jeans:
             j0 = max(v for k, v in self._jeans.items() if k.startswith("jeans_max"))
             out["J0max"] = f"{j0:.3f}"
@@ -539,7 +585,8 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
         levels, eos_params(spec), courant=g.courant, viscosity=g.viscosity,
         heating=g.heating, heating_eta=g.heating_eta,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
-        gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name)
+        gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
+        time_refinement=g.time_refinement)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

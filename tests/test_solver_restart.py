@@ -36,10 +36,12 @@ def module(solver):
     return grid
 
 
-@pytest.mark.parametrize("solver", ["sph", "grid"])
-def test_stop_and_resume_is_bitwise_identical(tmp_path, solver):
+@pytest.mark.parametrize("solver, extra", [("sph", []), ("grid", []),
+                                           ("grid", ["grid.time_refinement=subcycle"])],
+                         ids=["sph", "grid", "grid-subcycle"])
+def test_stop_and_resume_is_bitwise_identical(tmp_path, solver, extra):
     case, overrides, until = CASES[solver]
-    spec = load_case(case, overrides)
+    spec = load_case(case, overrides + extra)
     mod = module(solver)
     assert run_case(mod, spec, solver, tmp_path / "full", until=until, quiet=True) == 0
     assert run_case(mod, spec, solver, tmp_path / "part", until=until / 2, quiet=True) == 0

@@ -1,0 +1,114 @@
+"""Time refinement per level (grid.time_refinement = "subcycle", grid/subcycle.py).
+
+Same small hierarchy as tests/test_grid_nested.py (base 16^3, a 4x and a 2x subgrid of
+16^3, no gravity); the bounds are the ones of the global-step tests there, for the same
+reasons (round-off of sums over ~1e4 cells, limiter switches amplifying round-off).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_grid_nested import _pulse, _swirl, hierarchy, small_spec
+
+from cases.eos import eos_params
+from grid.simulation import GridSimulation
+
+
+def make_sim(spec, levels, mode="subcycle", courant=0.5):
+    bz = "reflect" if spec.grid.mirror_z else "outflow"
+    return GridSimulation(levels, eos_params(spec), courant=courant, viscosity=0.1,
+                          boundaries=(("outflow", "outflow"), ("outflow", "outflow"),
+                                      (bz, "outflow")), g_const=0.0, time_refinement=mode)
+
+
+def test_uniform_medium_stays_at_rest():
+    """Interpolation in time of a state that does not change is exact: rest stays rest
+    (the same 1e-13 / 1e-12 c_s bounds as the global step)."""
+    spec = small_spec()
+    rho0 = 3.8e-18
+    sim = make_sim(spec, hierarchy(spec, lambda x, y, z: np.full(x.shape, rho0)))
+    for _ in range(10):
+        sim.step(np.inf)
+    assert sim.subcycler.last_counts[1] > 1  # the levels did subcycle
+    for lev in sim.levels:
+        assert np.max(np.abs(lev.active("rho") / rho0 - 1.0)) < 1e-13
+        for name in ("vx", "vy", "vz"):
+            assert np.max(np.abs(lev.active(name))) < 1e-12 * spec.eos.cs
+
+
+def test_levels_take_their_own_steps():
+    """Each level takes ceil(parent dt / own Courant limit) equal steps and every level
+    ends the base step at the same time; the 4x subgrid takes more steps than the base."""
+    spec = small_spec()
+    sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
+    for _ in range(3):
+        sim.step(np.inf)
+        sc = sim.subcycler
+        assert all(t == sim.t for t in sc.t)
+        counts = sc.last_counts
+        assert counts[0] == 1 and counts[1] >= 2 and counts[2] >= counts[1]
+        # the parent's step is the sum of the child's equal steps
+        for k in (1, 2):
+            per_parent = counts[k] // counts[k - 1]
+            assert sc.dt[k] * per_parent == pytest.approx(sc.dt[k - 1], rel=1e-12)
+    assert sim.dt_min == min(sim.subcycler.dt)
+    assert "level 2" in sim.dt_min_where()
+
+
+def test_mass_conserved_with_reflux():
+    """A rotating pressure pulse crossing two level boundaries, levels subcycled: mass
+    (counted once, plus what left the box) is conserved to round-off (bound 1e-12 as for
+    the global step: ~1e4-term sums)."""
+    spec = small_spec()
+    sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
+    m0 = sim.diagnostics()["mass"]
+    for _ in range(30):
+        sim.step(np.inf)
+    d = sim.diagnostics()
+    drift = (d["mass"] + d["mass_outflow"]) / m0 - 1.0
+    assert d["mass_outflow"] > 0  # the test crosses the outer boundary too
+    assert abs(drift) < 1e-12
+
+
+def test_mirror_matches_full_domain():
+    """mirror_z half = the z >= 0 half of the full domain, with subcycling (bound 1e-8 as
+    for the global step; measured 1.3e-15 after 4 steps)."""
+    full_spec = small_spec()
+    half_spec = small_spec("grid.mirror_z=true")
+    full = make_sim(full_spec, hierarchy(full_spec, _pulse, _swirl))
+    half = make_sim(half_spec, hierarchy(half_spec, _pulse, _swirl))
+    for _ in range(8):
+        t = full.t + 3.0 * full.time_step()
+        full.step(t)
+        half.step(t)
+    for lf, lh in zip(full.levels, half.levels):
+        nz = lh.n[2]
+        for name in ("rho", "vx", "vy", "vz"):
+            a = lf.active(name)[:, :, nz:]
+            assert np.max(np.abs(a - lh.active(name))) <= 1e-8 * np.max(np.abs(getattr(lf, name)))
+
+
+def test_subcycled_pulse_converges_to_the_global_step():
+    """The subcycled and the global-step evolutions differ by time-discretisation error
+    only: against a global-step run at Courant 0.05 (the reference), the subcycled run's
+    mean density error on every level falls at least by half when the Courant number
+    goes from 0.5 to 0.125 (a consistent first-order-in-time coupling gives a factor 4;
+    measured 0.23 / 0.30 / 0.19 on levels 0 / 1 / 2: mean errors 8.2e-3 / 1.7e-2 / 2.5e-2
+    at 0.5 and 1.9e-3 / 5.3e-3 / 4.6e-3 at 0.125)."""
+    spec = small_spec()
+    t_end = 1.0e12
+
+    def run(mode, courant):
+        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant)
+        while sim.t < t_end:
+            sim.step(t_end)
+        return [np.array(lev.active("rho")) for lev in sim.levels]
+
+    ref = run("global", 0.05)
+    coarse, fine = run("subcycle", 0.5), run("subcycle", 0.125)
+    for k, r in enumerate(ref):
+        e_coarse = (np.abs(coarse[k] - r) / r.max()).mean()
+        e_fine = (np.abs(fine[k] - r) / r.max()).mean()
+        print(k, e_coarse, e_fine)
+        assert e_fine < 0.5 * e_coarse
