@@ -227,6 +227,19 @@ class Subcycler:
                                 sim.heat[k], sim.viscosity, lev.dx, lo, hi)
         return sim.courant / inv if inv > 0 else math.inf
 
+    def nested_dt(self) -> float:
+        """The base step [s]: the largest multiple chain that keeps every level within its
+        own limit.  From the finest level up, level k's step is the largest integer
+        multiple of its child's step not above its own limit (at least one), so that the
+        children's ceil(parent dt / own dt) substeps lose nothing to rounding up (with a
+        free choice, a level limited to 0.76 of its parent's step would take two steps
+        of 0.5).  All levels are synchronised here and their ghosts are current."""
+        eff = math.inf
+        for k in range(len(self.sim.levels) - 1, -1, -1):
+            own = self.level_dt(k)
+            eff = own if eff == math.inf else eff * max(1, math.floor(own / eff))
+        return eff
+
     def step(self, t_stop: float) -> tuple[float, int]:
         """One base step (with all the children's steps); returns (end time, cell updates)."""
         sim = self.sim
@@ -235,7 +248,7 @@ class Subcycler:
         before = list(self.steps)
         t0 = time.perf_counter()
         self.fill(0, sim.t)
-        dt = min(self.level_dt(0), t_stop - sim.t)
+        dt = min(self.nested_dt(), t_stop - sim.t)
         sim.timing["time_step_seconds"] += time.perf_counter() - t0
         if not dt > 0:
             raise ValueError(f"no time left to step: t = {sim.t}, t_stop = {t_stop}")

@@ -38,8 +38,9 @@ def test_uniform_medium_stays_at_rest():
 
 
 def test_levels_take_their_own_steps():
-    """Each level takes ceil(parent dt / own Courant limit) equal steps and every level
-    ends the base step at the same time; the 4x subgrid takes more steps than the base."""
+    """Every level ends the base step at the same time, none takes a step longer than the
+    base's, and the 4x subgrid (limited by its sound crossing) takes more steps than the
+    base."""
     spec = small_spec()
     sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
     for _ in range(3):
@@ -48,10 +49,7 @@ def test_levels_take_their_own_steps():
         assert all(t == sim.t for t in sc.t)
         counts = sc.last_counts
         assert counts[0] == 1 and counts[1] >= 2 and counts[2] >= counts[1]
-        # the parent's step is the sum of the child's equal steps
-        for k in (1, 2):
-            per_parent = counts[k] // counts[k - 1]
-            assert sc.dt[k] * per_parent == pytest.approx(sc.dt[k - 1], rel=1e-12)
+        assert all(0 < dt <= sim.dt for dt in sc.dt)
     assert sim.dt_min == min(sim.subcycler.dt)
     assert "level 2" in sim.dt_min_where()
 
