@@ -56,9 +56,11 @@ def collapse_errors(overrides):
     return worst, rows
 
 
-def test_uniform_collapse_reduced_hierarchy():
+@pytest.mark.parametrize("time_refinement", ["global", "subcycle"])
+def test_uniform_collapse_reduced_hierarchy(time_refinement):
     worst, rows = collapse_errors(["grid.base_cells=32", "grid.levels=1", "grid.sub_nx=32",
-                                   "grid.sub_ny=32", "grid.sub_nz=32", "grid.mirror_z=true"])
+                                   "grid.sub_ny=32", "grid.sub_nz=32", "grid.mirror_z=true",
+                                   f"grid.time_refinement={time_refinement}"])
     print("t/t_ff, rho_cen/rho0, exact:", np.round(rows, 3).tolist())
     assert worst < 0.10
 
