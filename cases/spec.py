@@ -124,6 +124,9 @@ class Grid:
     time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
                               "(each level its own step, docs/grid.md)", kind=str,
                               choices=("global", "subcycle"))
+    poisson_tolerance: str = _f("fixed", "", "fixed (rtol 1e-8) | truncation (a tenth of the "
+                                "level's truncation error, docs/poisson.md)", kind=str,
+                                choices=("fixed", "truncation"))
 
 
 @dataclass(frozen=True)

@@ -36,12 +36,19 @@ from .poisson_kernels import (  # noqa: E402
     laplacian_csr,
     poisson_rhs,
     prolongation_csr,
+    truncation_norm,
 )
 
 #: Default options prefix of the gravity solver.
 OPTIONS_PREFIX = "grav_"
 #: Default relative tolerance ||b - A phi||_2 / ||b||_2.
 RTOL = 1e-8
+#: tolerance="truncation": the residual allowed is this fraction of the estimated
+#: truncation error of the 7-point operator (so the iteration error stays below the
+#: discretisation error), within [RTOL_FLOOR, RTOL_CEILING] relative to ||b||.
+TRUNCATION_FRACTION = 0.1
+RTOL_FLOOR = 1e-10
+RTOL_CEILING = 1e-3
 #: Coarsening stops once a level has at most this many cells (solved directly).
 COARSEST_CELLS = 1000
 
@@ -316,6 +323,19 @@ class LevelPoisson:
                 opts.delValue(galerkin)
         return ksp
 
+    def truncation_rtol(self, b_norm: float) -> float | None:
+        """rtol that allows a residual of TRUNCATION_FRACTION times the truncation error
+        estimated on the previous solution (None before the first solve)."""
+        prev = self.x.getArray(readonly=True).reshape(np.subtract(self.box.hi, self.box.lo))
+        tau = float(truncation_norm(prev))
+        if not (tau > 0.0 and b_norm > 0.0):
+            return None
+        return min(max(TRUNCATION_FRACTION * tau / b_norm, RTOL_FLOOR), RTOL_CEILING)
+
+    def set_rtol(self, rtol: float) -> None:
+        """Change the relative tolerance of the next solves."""
+        self.ksp.setTolerances(rtol=rtol)
+
     def solve(self, rhs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Solve A phi = b from the previous solution.
 
@@ -359,6 +379,7 @@ class LevelPoisson:
             "seconds": seconds,
             "setup_seconds": self.setup_seconds,
             "mg_levels": len(self.level_shapes),
+            "rtol": float(self.ksp.getTolerances()[0]),
         }
         if reason < 0:
             raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
@@ -401,6 +422,12 @@ class NestedPoisson:
         PETSc options prefix.
     coarse_operator : {"rediscretised", "galerkin"}, optional
         Multigrid coarse-level matrices (:class:`LevelPoisson`).
+    tolerance : {"fixed", "truncation"}
+        "fixed": every solve to ``rtol``; "truncation": each solve of a level to a
+        residual of TRUNCATION_FRACTION times the 7-point truncation error estimated on
+        the level's previous potential (:func:`grid.poisson_kernels.truncation_norm`),
+        clipped to [RTOL_FLOOR, RTOL_CEILING] of ||b|| (``rtol`` for the first solve).
+        It overrides a ``-ksp_rtol`` option.
 
     Attributes
     ----------
@@ -421,7 +448,12 @@ class NestedPoisson:
 
     def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
                  mirror_z: bool | None = None, rtol: float = RTOL,
-                 prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None):
+                 prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None,
+                 tolerance: str = "fixed"):
+        if tolerance not in ("fixed", "truncation"):
+            raise ValueError(f"tolerance = {tolerance!r}: fixed | truncation")
+        self.tolerance = tolerance
+        self.rtol = float(rtol)
         geometries = list(geometries)
         if not geometries:
             raise ValueError("NestedPoisson needs at least one level")
@@ -534,6 +566,9 @@ class NestedPoisson:
             faces = self.boundary_values(lv, rho)
         rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * self.geometries[lv].dx**2, faces,
                           self.codes)
+        if self.tolerance == "truncation":
+            rtol = self.levels[lv].truncation_rtol(float(np.linalg.norm(rhs)))
+            self.levels[lv].set_rtol(self.rtol if rtol is None else rtol)
         try:
             phi, stats = self.levels[lv].solve(rhs)
         except PoissonError as exc:

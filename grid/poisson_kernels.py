@@ -533,3 +533,41 @@ def poisson_rhs(rho, source_scale, faces, bc):
     if bc[5] == DIRICHLET:
         b[:, :, nz - 1] += 2.0 * faces[5]
     return b
+
+
+@njit(cache=True, parallel=True)
+def truncation_norm(phi):
+    """2-norm of the leading truncation error of A = -dx^2 del^2_h (7-point) on phi.
+
+    A_h phi - A phi = -(dx^2 / 12) sum_a dx^2 d^4 phi / dx_a^4 + O(dx^6), estimated with
+    the fourth differences of ``phi`` itself, tau = (1 / 12) sum_a delta_a^4 phi, on the
+    cells whose 5-point stencils fit in the array (same units as the right-hand side
+    b = -4 pi G dx^2 rho of :func:`poisson_rhs`).
+
+    Parameters
+    ----------
+    phi : ndarray (nx, ny, nz)
+        A potential of the level [erg/g] (the last solution).
+
+    Returns
+    -------
+    float
+        ||tau||_2 [erg/g], over the interior cells.
+    """
+    nx, ny, nz = phi.shape
+    part = np.zeros(nx)
+    for i in prange(2, nx - 2):
+        s = 0.0
+        for j in range(2, ny - 2):
+            for k in range(2, nz - 2):
+                c = 6.0 * phi[i, j, k]
+                t = (phi[i - 2, j, k] - 4.0 * phi[i - 1, j, k] + c - 4.0 * phi[i + 1, j, k]
+                     + phi[i + 2, j, k])
+                t += (phi[i, j - 2, k] - 4.0 * phi[i, j - 1, k] + c - 4.0 * phi[i, j + 1, k]
+                      + phi[i, j + 2, k])
+                t += (phi[i, j, k - 2] - 4.0 * phi[i, j, k - 1] + c - 4.0 * phi[i, j, k + 1]
+                      + phi[i, j, k + 2])
+                t /= 12.0
+                s += t * t
+        part[i] = s
+    return np.sqrt(part.sum())

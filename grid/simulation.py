@@ -564,7 +564,8 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
     except ImportError as exc:  # petsc4py or the module missing
         log.warning("grid gravity is off: %s", exc)
         return None, None
-    solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options)
+    solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
+                           tolerance=spec.grid.poisson_tolerance)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 

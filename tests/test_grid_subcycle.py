@@ -8,7 +8,6 @@ reasons (round-off of sums over ~1e4 cells, limiter switches amplifying round-of
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from test_grid_nested import _pulse, _swirl, hierarchy, small_spec
 
 from cases.eos import eos_params
