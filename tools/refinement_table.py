@@ -2,6 +2,8 @@
 
     python tools/refinement_table.py RUN_GLOBAL RUN_SUBCYCLE
 
+(a RUN may also be a series file, e.g. docs/reproduction/series/grid.nc)
+
 Prints the rho_max crossing times of 1e-15, 1e-14, 1e-13 g/cm^3 and rho_cen at 1.0, 1.1,
 1.15, 1.2 t_ff of both runs with their differences against the criteria of the grid's
 time-refinement check (0.003 t_ff, 3%), mass + outflow and L_z drift to 1.2 t_ff, and
@@ -29,7 +31,9 @@ MAX_REL = 0.03
 
 
 def load(run: Path):
-    with xr.open_dataset(run / "series.nc", engine="h5netcdf") as ds:
+    """The series of a run folder (or a series file itself, e.g. docs/reproduction/series)."""
+    path = run if run.suffix == ".nc" else run / "series.nc"
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
         return ds.load()
 
 
@@ -44,7 +48,8 @@ def drifts(ds, t_end: float = 1.2) -> dict[str, float]:
 
 
 def cost(run: Path, ds) -> dict:
-    status = json.loads((run / "status.json").read_text())
+    status_path = run / "status.json"
+    status = json.loads(status_path.read_text()) if status_path.exists() else {}
     wall = float(ds["wall_s"].values[-1])
     split = {k: v for k, v in status.items() if k.endswith("_seconds")}
     out = {"t_tff": status.get("t_tff"), "wall_s": wall, "setup_s": status.get("setup_s"),
