@@ -123,6 +123,12 @@ class Grid:
                         max=1.0)
     mirror_z: bool = _f(False, "", "equatorial mirror symmetry (solve z >= 0 only)",
                         kind=bool)
+    time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
+                              "(each level its own step, docs/grid.md)", kind=str,
+                              choices=("global", "subcycle"))
+    poisson_tolerance: str = _f("fixed", "", "fixed (rtol 1e-8) | truncation (a tenth of the "
+                                "level's truncation error, docs/poisson.md)", kind=str,
+                                choices=("fixed", "truncation"))
 
 
 @dataclass(frozen=True)

@@ -36,12 +36,19 @@ from .poisson_kernels import (  # noqa: E402
     laplacian_csr,
     poisson_rhs,
     prolongation_csr,
+    truncation_norm,
 )
 
 #: Default options prefix of the gravity solver.
 OPTIONS_PREFIX = "grav_"
 #: Default relative tolerance ||b - A phi||_2 / ||b||_2.
 RTOL = 1e-8
+#: tolerance="truncation": the residual allowed is this fraction of the estimated
+#: truncation error of the 7-point operator (so the iteration error stays below the
+#: discretisation error), within [RTOL_FLOOR, RTOL_CEILING] relative to ||b||.
+TRUNCATION_FRACTION = 0.1
+RTOL_FLOOR = 1e-10
+RTOL_CEILING = 1e-3
 #: Coarsening stops once a level has at most this many cells (solved directly).
 COARSEST_CELLS = 1000
 
@@ -316,6 +323,19 @@ class LevelPoisson:
                 opts.delValue(galerkin)
         return ksp
 
+    def truncation_rtol(self, b_norm: float) -> float | None:
+        """rtol that allows a residual of TRUNCATION_FRACTION times the truncation error
+        estimated on the previous solution (None before the first solve)."""
+        prev = self.x.getArray(readonly=True).reshape(np.subtract(self.box.hi, self.box.lo))
+        tau = float(truncation_norm(prev))
+        if not (tau > 0.0 and b_norm > 0.0):
+            return None
+        return min(max(TRUNCATION_FRACTION * tau / b_norm, RTOL_FLOOR), RTOL_CEILING)
+
+    def set_rtol(self, rtol: float) -> None:
+        """Change the relative tolerance of the next solves."""
+        self.ksp.setTolerances(rtol=rtol)
+
     def solve(self, rhs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Solve A phi = b from the previous solution.
 
@@ -359,6 +379,7 @@ class LevelPoisson:
             "seconds": seconds,
             "setup_seconds": self.setup_seconds,
             "mg_levels": len(self.level_shapes),
+            "rtol": float(self.ksp.getTolerances()[0]),
         }
         if reason < 0:
             raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
@@ -401,6 +422,12 @@ class NestedPoisson:
         PETSc options prefix.
     coarse_operator : {"rediscretised", "galerkin"}, optional
         Multigrid coarse-level matrices (:class:`LevelPoisson`).
+    tolerance : {"fixed", "truncation"}
+        "fixed": every solve to ``rtol``; "truncation": each solve of a level to a
+        residual of TRUNCATION_FRACTION times the 7-point truncation error estimated on
+        the level's previous potential (:func:`grid.poisson_kernels.truncation_norm`),
+        clipped to [RTOL_FLOOR, RTOL_CEILING] of ||b|| (``rtol`` for the first solve).
+        It overrides a ``-ksp_rtol`` option.
 
     Attributes
     ----------
@@ -421,7 +448,12 @@ class NestedPoisson:
 
     def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
                  mirror_z: bool | None = None, rtol: float = RTOL,
-                 prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None):
+                 prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None,
+                 tolerance: str = "fixed"):
+        if tolerance not in ("fixed", "truncation"):
+            raise ValueError(f"tolerance = {tolerance!r}: fixed | truncation")
+        self.tolerance = tolerance
+        self.rtol = float(rtol)
         geometries = list(geometries)
         if not geometries:
             raise ValueError("NestedPoisson needs at least one level")
@@ -485,6 +517,12 @@ class NestedPoisson:
                                   self.geometries[level], self.codes,
                                   mirror_z=self.mirror_z)
 
+    def boundary_values_from(self, level: int, phi_parent: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Face potentials of child ``level`` (>= 1) interpolated from a given parent
+        potential (shape of level - 1) [erg g^-1]."""
+        return interpolated_faces(phi_parent, self.geometries[level - 1],
+                                  self.geometries[level], self.codes, mirror_z=self.mirror_z)
+
     def solve(self, rho_levels) -> list[np.ndarray]:
         """Potentials of all levels.
 
@@ -499,20 +537,47 @@ class NestedPoisson:
             Potential [erg g^-1] per level, same shapes (zero mean if periodic).
         """
         rho_levels = self._check(rho_levels)
-        for lv, (geom, rho) in enumerate(zip(self.geometries, rho_levels)):
-            if self.periodic:
-                rho = rho - rho.mean()
-            faces = self.boundary_values(lv, rho)
-            rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * geom.dx**2, faces, self.codes)
-            try:
-                phi, stats = self.levels[lv].solve(rhs)
-            except PoissonError as exc:
-                raise PoissonError(f"level {lv}: {exc}") from None
-            stats["level"] = lv
-            self.phi[lv] = phi
-            self.boundary_faces[lv] = faces
-            self.last_stats[lv] = stats
+        for lv, rho in enumerate(rho_levels):
+            self.solve_level(lv, rho)
         return [p.copy() for p in self.phi]
+
+    def solve_level(self, lv: int, rho: np.ndarray, faces=None) -> np.ndarray:
+        """Potential of one level from its density and given boundary values.
+
+        Parameters
+        ----------
+        lv : int
+            Level index (0 = base).
+        rho : numpy.ndarray
+            Density [g cm^-3], shape ``geometries[lv].shape``, C-contiguous.
+        faces : tuple of six numpy.ndarray, optional
+            Face potentials [erg g^-1] (:meth:`boundary_values` layout); default: the
+            multipole faces (base) or the faces interpolated from the parent's last
+            potential.  Time refinement passes faces interpolated in time.
+
+        Returns
+        -------
+        numpy.ndarray
+            The potential [erg g^-1] (also kept as ``phi[lv]``; do not modify).
+        """
+        if self.periodic:
+            rho = rho - rho.mean()
+        if faces is None:
+            faces = self.boundary_values(lv, rho)
+        rhs = poisson_rhs(rho, 4.0 * np.pi * self.G * self.geometries[lv].dx**2, faces,
+                          self.codes)
+        if self.tolerance == "truncation":
+            rtol = self.levels[lv].truncation_rtol(float(np.linalg.norm(rhs)))
+            self.levels[lv].set_rtol(self.rtol if rtol is None else rtol)
+        try:
+            phi, stats = self.levels[lv].solve(rhs)
+        except PoissonError as exc:
+            raise PoissonError(f"level {lv}: {exc}") from None
+        stats["level"] = lv
+        self.phi[lv] = phi
+        self.boundary_faces[lv] = faces
+        self.last_stats[lv] = stats
+        return phi
 
     def padded(self, level: int) -> np.ndarray:
         """Last potential of ``level`` with one ghost layer, shape (nx+2, ny+2, nz+2).

@@ -1,6 +1,6 @@
 """The grid solver object: nested-grid isothermal hydrodynamics with self-gravity.
 
-:class:`GridSimulation` answers the solver protocol of :mod:`cases.driver`; the
+:class:`GridSimulation` answers the solver interface of :mod:`cases.solver`; the
 functions above it orchestrate the kernels of :mod:`grid.source_kernels`,
 :mod:`grid.transport_kernels` and :mod:`grid.boundary_kernels`.  :func:`build_solver`
 builds one from a case spec (levels from :mod:`cases.geometry`, fields from
@@ -228,7 +228,7 @@ def sweep_order(step_index: int) -> tuple[int, int, int]:
 
 
 class GridSimulation(Solver):
-    """Nested-grid hydro state and its time stepping (solver protocol of cases.driver).
+    """Nested-grid hydro state and its time stepping (the solver interface of cases.solver).
 
     Parameters
     ----------
@@ -254,7 +254,8 @@ class GridSimulation(Solver):
                  viscosity: float = 0.1, heating: bool = False, heating_eta: float = 0.5,
                  boundaries=(("outflow", "outflow"),) * 3, gravity: Gravity | None = None,
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
-                 gravity_stats: Callable[[], dict] | None = None):
+                 gravity_stats: Callable[[], dict] | None = None,
+                 time_refinement: str = "global"):
         self.levels = levels
         self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
@@ -268,6 +269,10 @@ class GridSimulation(Solver):
         self.g_const = g_const
         self.t_unit = t_unit
         self.case = case
+        if time_refinement not in ("global", "subcycle"):
+            raise ValueError(f"time_refinement = {time_refinement!r}: global | subcycle")
+        self.time_refinement = time_refinement
+        self.subcycler = None  # grid.subcycle.Subcycler, built at the first step
         self.t = 0.0
         self.steps = 0
         self.dt = 0.0
@@ -318,6 +323,8 @@ class GridSimulation(Solver):
         """
         big = max(lev.cells for lev in self.levels) >= PARALLEL_MIN_CELLS
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if big else 1)
+        if self.time_refinement == "subcycle" and len(self.levels) > 1:
+            return self._subcycled_step(t_stop)
         t0 = time.perf_counter()
         dt = min(self.time_step(), t_stop - self.t)
         if not dt > 0:
@@ -354,6 +361,23 @@ class GridSimulation(Solver):
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
 
+    def _subcycled_step(self, t_stop: float) -> int:
+        """One base-level step with every finer level subcycled (grid.subcycle)."""
+        from .subcycle import Subcycler
+
+        if self.subcycler is None:
+            self.subcycler = Subcycler(self)
+        t_end, cells = self.subcycler.step(t_stop)
+        self.dt = t_end - self.t
+        self.t = t_end
+        self.steps += 1
+        self._rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
+        if self.gravity is not None:
+            self._log_gravity_stats()
+        if self.steps % JEANS_CHECK_EVERY == 0:
+            self._check_jeans()
+        return cells
+
     @property
     def rho_max(self) -> float:
         """Largest density of all levels after the last step [g/cm^3]."""
@@ -361,11 +385,20 @@ class GridSimulation(Solver):
 
     @property
     def dt_min(self) -> float:
-        """The last (global) time step [s]; the run loop compares it with time.dt_floor."""
-        return self.dt if self.steps else math.inf
+        """The last (global) time step [s]; the run loop compares it with time.dt_floor.
+        Subcycled: the smallest step any level took in the last base step."""
+        if not self.steps:
+            return math.inf
+        if self.subcycler is not None:
+            return min(self.subcycler.dt)
+        return self.dt
 
     def dt_min_where(self) -> str:
-        """Where the time step is set (one global step over all levels)."""
+        """Where the time step is set (one global step over all levels, or the level
+        with the smallest subcycled step)."""
+        if self.subcycler is not None:
+            k = int(np.argmin(self.subcycler.dt))
+            return f"level {k} (subcycled, {self.subcycler.steps[k]} steps)"
         return f"the global step of all {len(self.levels)} levels"
 
     def check_state(self) -> None:
@@ -434,7 +467,8 @@ class GridSimulation(Solver):
         self._events.append(message)
 
     def events(self) -> list[str]:
-        """Reports since the last call (the Jeans guard); the driver prints and logs them."""
+        """Messages since the last call; the run loop prints and logs them (the Jeans guard is
+        reported through :meth:`guard_ratio`)."""
         out, self._events = self._events, []
         return out
 
@@ -447,6 +481,9 @@ class GridSimulation(Solver):
                                "mass_outflow": self.mass_outflow, "rho_max": self.rho_max,
                                "jeans_alarm": json.dumps(self.jeans_alarm),
                                "jeans": json.dumps(self._jeans)}
+        if self.subcycler is not None:
+            out["subcycle"] = json.dumps(self.subcycler.state())
+            out.update({f"subcycle_{k}": v for k, v in self.subcycler.face_arrays().items()})
         for k, lev in enumerate(self.levels):
             for name in self.FIELDS:
                 out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
@@ -467,6 +504,13 @@ class GridSimulation(Solver):
         for k, lev in enumerate(self.levels):
             for name in self.FIELDS:
                 getattr(lev, name)[...] = state[f"level_{k}_{name}"]
+        if "subcycle" in state and self.time_refinement == "subcycle":
+            from .subcycle import Subcycler
+
+            self.subcycler = Subcycler(self)
+            self.subcycler.restore(json.loads(str(state["subcycle"])),
+                                   {k[len("subcycle_"):]: v for k, v in state.items()
+                                    if k.startswith("subcycle_faces_")})
         if self.poisson is not None:
             self.poisson.restore_warm_start(
                 [state[f"poisson_x_{k}"] for k in range(len(self.levels))])
@@ -492,7 +536,8 @@ class GridSimulation(Solver):
         """Grid layout and method parameters for series.nc."""
         return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].n[0],
                 "finest_dx": self.levels[-1].dx, "heating": int(self.heating),
-                "heating_eta": self.heating_eta, "viscosity": self.viscosity}
+                "heating_eta": self.heating_eta, "viscosity": self.viscosity,
+                "time_refinement": self.time_refinement}
 
     def diagnostics(self) -> dict[str, float]:
         """Every series variable (cgs) plus per-level masses, Jeans numbers and outflow."""
@@ -506,6 +551,8 @@ class GridSimulation(Solver):
     def progress(self) -> dict[str, Any]:
         """Extra progress fields: dt, Jeans alarm."""
         out: dict[str, Any] = {"dt": f"{self.dt:.3e}"}
+        if self.subcycler is not None:
+            out["substeps"] = "/".join(str(n) for n in self.subcycler.last_counts)
         if self._jeans:
             j0 = max(v for k, v in self._jeans.items() if k.startswith("jeans_max"))
             out["J0max"] = f"{j0:.3f}"
@@ -536,7 +583,8 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
     except ImportError as exc:  # petsc4py or the module missing
         log.warning("grid gravity is off: %s", exc)
         return None, None
-    solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options)
+    solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
+                           tolerance=spec.grid.poisson_tolerance)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 
@@ -557,7 +605,8 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
         levels, eos_params(spec), courant=g.courant, viscosity=g.viscosity,
         heating=g.heating, heating_eta=g.heating_eta,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
-        gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name)
+        gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
+        time_refinement=g.time_refinement)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

@@ -1,4 +1,4 @@
-"""The SPH solver object: state, the per-substep physics and the driver protocol.
+"""The SPH solver object: state, the per-substep physics and the solver interface (cases.solver).
 
 One substep of :class:`SphSolver` for the active particles (all particles
 drifted to the current time):
@@ -17,7 +17,7 @@ drifted to the current time):
 6. requested time steps (``sph.timestep``).
 
 Internally code units with G = 1 (length R, mass M of the cloud,
-``cases.units.CodeUnits``); every quantity the protocol returns is cgs.
+``cases.units.CodeUnits``); every quantity the interface returns is cgs.
 """
 
 from __future__ import annotations
@@ -509,7 +509,7 @@ class SphSolver(Solver):
 
     @property
     def dt_min(self) -> float:
-        """The shortest requested time step [s] (the driver compares it with time.dt_floor)."""
+        """The shortest requested time step [s] (the run loop compares it with time.dt_floor)."""
         return float(self.dt_req.min() * self.units.time)
 
     def dt_min_where(self) -> str:
@@ -520,5 +520,5 @@ class SphSolver(Solver):
 
 
 def build_solver(spec: CaseSpec, **options: Any) -> SphSolver:
-    """The SPH solver of a case (driver protocol); ``options`` go to :class:`SphSolver`."""
+    """The SPH solver of a case (the solver interface); ``options`` go to :class:`SphSolver`."""
     return SphSolver(spec, **options)
