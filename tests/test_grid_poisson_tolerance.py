@@ -7,11 +7,11 @@ import pytest
 
 pytest.importorskip("petsc4py")
 
+from grid.bench_poisson import gaussian_density, gaussian_potential  # noqa: E402
 from test_grid_poisson import MASS, SIGMA, single  # noqa: E402
 
 from cases.geometry import LevelGeometry  # noqa: E402
 from cases.units import G  # noqa: E402
-from grid.bench_poisson import gaussian_density, gaussian_potential  # noqa: E402
 from grid.poisson import NestedPoisson  # noqa: E402
 from grid.poisson_kernels import truncation_norm  # noqa: E402
 
