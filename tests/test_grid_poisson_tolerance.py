@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("petsc4py")
 
-from grid.bench_poisson import gaussian_density, gaussian_potential  # noqa: E402
+from bench.poisson import gaussian_density, gaussian_potential  # noqa: E402
 from test_grid_poisson import MASS, SIGMA, single  # noqa: E402
 
 from cases.geometry import LevelGeometry  # noqa: E402

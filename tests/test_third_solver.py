@@ -55,9 +55,9 @@ def test_the_registry_finds_the_entry_point(site, monkeypatch):
 
 @pytest.fixture(scope="module")
 def toy_run(site, tmp_path_factory):
-    """``sphgrid run bb93 --solver toy`` to 1.0 t_ff: the folder and the command's output."""
+    """``sphgrid run bb93 --solver toy`` to 1.3 t_ff: the folder and the command's output."""
     tmp = tmp_path_factory.mktemp("toy")
-    r = sphgrid(site, "run", "bb93", "--solver", "toy", "--until", "1.0", "--set",
+    r = sphgrid(site, "run", "bb93", "--solver", "toy", "--until", "1.3", "--set",
                 "output.every=0.05", "--set", "output.snapshot_every=0.25", "--out",
                 str(tmp / "toy"), cwd=tmp)
     assert r.returncode == 0, r.stderr
@@ -67,7 +67,7 @@ def toy_run(site, tmp_path_factory):
 def test_toy_runs_compares_and_converges_from_the_command_line(site, toy_run, tmp_path):
     folder, r = toy_run
     # the guard: rho_max = 1e-18 exp(t/t_ff) passes 1e-15 at t = ln(1000) t_ff = 6.9: never
-    # here; to 1.0 t_ff the ratio is exp(t / t_ff) / 1000
+    # here; to 1.3 t_ff the ratio is exp(t / t_ff) / 1000
     with xr.open_dataset(folder / "series.nc", engine="h5netcdf") as ds:
         np.testing.assert_allclose(ds["guard_ratio"].values,
                                    np.exp(ds["t_tff"].values * 1.0) / 1000.0, rtol=1e-3)
@@ -107,15 +107,13 @@ def test_toy_runs_compares_and_converges_from_the_command_line(site, toy_run, tm
 
 
 def test_claims_machinery_reads_a_third_method(site, toy_run, monkeypatch):
-    """The claims' building blocks (series crossings, fragments in snapshots, the guard)
-    work on a toy run folder through the registry."""
+    """The claims register evaluates a toy run standing in for the paper's grid run: its
+    series (no expansion, no rho_max peak: rho grows as exp(t / t_ff)) and its snapshots
+    (no fragment above the register's threshold) are read through the registry."""
     from cases import registry
     from cases.runfolder import read_run
-    from compare.claims import crit_region, fragments_near, peak_and_dip
-    from compare.fields import default_window
-    from compare.fragments import fragments_in_snapshot
+    from compare.claims import all_claims, claim_def, fragments_near
     from compare.guard import guard_broken_at
-    from compare.report import snapshot_near
 
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.syspath_prepend(str(TESTS))
@@ -123,14 +121,15 @@ def test_claims_machinery_reads_a_third_method(site, toy_run, monkeypatch):
     try:
         run = read_run(toy_run[0])
         assert guard_broken_at(run) is None
-        # at the claims' default threshold (1e-15) the toy (2.7e-18) holds no fragment; at
-        # 5e-19 (a peak 5.4 times above it) it is one
-        assert fragments_near(run, 1.0).count == 0
-        window = default_window(run.spec.cloud.radius)
-        assert fragments_in_snapshot(snapshot_near(run, 1.0), window,
-                                     threshold=5e-19).count == 1
-        assert peak_and_dip(run) is None  # rho_max rises monotonically: no peak
-        assert crit_region(run, 1.0) is None  # no mass_above_rho_crit in a toy series
+        wanted = ("grid-expansion", "grid-peak")
+        claims = {c.id: c for c in all_claims({"grid": run}, None,
+                                               only=lambda d: d.id in wanted)}
+        assert set(claims) == set(wanted)
+        for c in claims.values():
+            assert c.verdict == "disagree" and c.robustness == "robust disagree", c
+        # 2.7e-18 g/cm^3 at 1.0 t_ff: below every threshold of the register's range
+        nominal = claim_def("grid-binary-count").nominal()
+        assert fragments_near(run, 1.0, nominal).count == 0
     finally:
         monkeypatch.undo()
         registry.reload()
