@@ -49,7 +49,9 @@ import time
 import numpy as np
 
 from . import boundary_kernels as bk
+from .ghosts import _touches, fill_ghosts
 from .levels import STAGGER, VELOCITIES, Level
+from .operators import source_step, sweep_order, transport_sweep
 
 FIELDS = ("rho", "vx", "vy", "vz", "phi")
 
@@ -161,8 +163,6 @@ class Subcycler:
         sim = self.sim
         lev = sim.levels[k]
         base = sim.levels[0]
-        from .simulation import _touches  # the module imports this one
-
         for name in names:
             lev.exchange(name)
             arr = getattr(lev, name)
@@ -255,8 +255,6 @@ class Subcycler:
         t_end = t_stop if dt >= t_stop - sim.t else sim.t + dt
         self._advance(0, t_end)
         t1 = time.perf_counter()
-        from .simulation import fill_ghosts
-
         fill_ghosts(sim.levels, sim.boundaries)
         sim.timing["transport_seconds"] += time.perf_counter() - t1
         self.last_counts = [a - b for a, b in zip(self.steps, before)]
@@ -265,7 +263,6 @@ class Subcycler:
     def _advance(self, k: int, t_end: float) -> None:
         """One step of level k from self.t[k] to t_end, then its children to t_end."""
         sim = self.sim
-        from .simulation import source_step, sweep_order, transport_sweep
 
         lev = sim.levels[k]
         has_child = k + 1 < len(sim.levels)
@@ -386,7 +383,6 @@ class Subcycler:
     def _synchronise(self, k: int) -> None:
         """Reflux mass and momenta into level k from its child, then restrict the child."""
         sim = self.sim
-        from .simulation import _touches
 
         parent, child = sim.levels[k], sim.levels[k + 1]
         sl = self._sl(k)

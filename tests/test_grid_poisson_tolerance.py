@@ -7,9 +7,9 @@ import pytest
 
 pytest.importorskip("petsc4py")
 
-from bench.poisson import gaussian_density, gaussian_potential  # noqa: E402
 from test_grid_poisson import MASS, SIGMA, single  # noqa: E402
 
+from bench.poisson import gaussian_density, gaussian_potential  # noqa: E402
 from cases.geometry import LevelGeometry  # noqa: E402
 from cases.units import G  # noqa: E402
 from grid.poisson import NestedPoisson  # noqa: E402

@@ -163,6 +163,9 @@ def test_study_through_slurm_with_a_cancelled_job(cluster, tmp_path):
         wait_mid_run(cluster, out / WARNED[1], warned_id, first)
         cluster.run("scancel", "--signal=USR2", warned_id)
         wait_mid_run(cluster, out / VICTIM[1], victim_id, first)
+        # jobs queued from now on stay queued (a DOWN partition takes jobs but starts none),
+        # so the study below is left while it still has work, however fast the runs are
+        cluster.run("scontrol", "update", f"PartitionName={cluster.partition}", "State=DOWN")
         cluster.run("scancel", victim_id)
         t_cancel = time.time()
         m = first.wait_for(rf"{VICTIM[0]}: Slurm job {victim_id} ended (\w+) before the run "
@@ -176,6 +179,7 @@ def test_study_through_slurm_with_a_cancelled_job(cluster, tmp_path):
         live_before = {k: v["jobs"] for k, v in book.items()}
         assert len(live_before[VICTIM[0]]) == 2
         # ... and pick it up again: the same command watches the jobs it finds
+        cluster.run("scontrol", "update", f"PartitionName={cluster.partition}", "State=UP")
         second = Study(args)
         studies.append(second)
         assert second.wait() == 0, second.text
