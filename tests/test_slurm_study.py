@@ -69,14 +69,22 @@ def cluster(tmp_path_factory):
             os.environ["SLURM_CONF"] = old
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default disposition."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Study:
     """``sphgrid converge`` in a subprocess, its output collected line by line."""
 
     def __init__(self, args, env=None):
         self.lines: list[str] = []
+        # Ctrl-C must reach the study as in a terminal, even where this test runs with
+        # SIGINT ignored (a background job of a non-interactive shell): Python installs
+        # its KeyboardInterrupt handler only when it starts with SIGINT at its default.
         self.proc = subprocess.Popen([sys.executable, "-m", "compare.cli", "converge", *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, env=env)
+                                     text=True, env=env, preexec_fn=_default_sigint)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
