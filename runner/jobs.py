@@ -31,19 +31,6 @@ class Job:
     case: str | None = None
 
 
-def plan_jobs(spec_overrides: list[str], resolutions: dict[str, list[int]],
-              out: Path) -> list[Job]:
-    """The jobs of a convergence study: for each method (registry order) the values of
-    its resolution axis, e.g. ``{"sph": [10000, 20000], "grid": [1, 2]}``."""
-    jobs = []
-    for entry in registry.solvers():
-        ax = entry.axis
-        for v in resolutions.get(entry.name, ()):
-            jobs.append(Job(entry.name, f"{ax.symbol}={v}", (*spec_overrides, f"{ax.key}={v}"),
-                            out / f"{entry.name}-{ax.folder}{v}"))
-    return jobs
-
-
 def job_done(job: Job, until: float | None) -> bool:
     """True when the job's folder holds a complete run that reached ``until`` [t_ff]
     (``None``: the end time of its spec) or ended at a stopping condition."""
