@@ -39,19 +39,25 @@ def value_at(ds, var: str, t_tff: float) -> float | None:
     return float(10 ** np.interp(t_tff, t, ly))
 
 
-def crossing_time(ds, var: str, threshold: float) -> float | None:
-    """First time [t_ff] ``var`` reaches ``threshold`` (log-linear between outputs)."""
-    t = ds["t_tff"].values
-    y = ds[var].values.astype(float)
+def first_crossing(t, y, threshold: float) -> float | None:
+    """First time ``y`` reaches ``threshold``, interpolated in log10 y between the two
+    samples around it; the sample time itself when the one before is not a positive
+    finite number (or there is none).  None when ``y`` never reaches it."""
+    y = np.asarray(y, dtype=float)
     above = np.nonzero(y >= threshold)[0]
     if above.size == 0:
         return None
     k = int(above[0])
-    if k == 0:
-        return float(t[0])
+    if k == 0 or not (y[k - 1] > 0 and math.isfinite(y[k - 1])):
+        return float(t[k])
     y0, y1 = math.log10(y[k - 1]), math.log10(y[k])
     f = (math.log10(threshold) - y0) / (y1 - y0) if y1 > y0 else 1.0
     return float(t[k - 1] + f * (t[k] - t[k - 1]))
+
+
+def crossing_time(ds, var: str, threshold: float) -> float | None:
+    """First time [t_ff] ``var`` reaches ``threshold`` (log-linear between outputs)."""
+    return first_crossing(ds["t_tff"].values, ds[var].values, threshold)
 
 
 def time_lag(ds, ref, var: str = "rho_max",

@@ -3,12 +3,12 @@ time it first exceeds 1 (see :mod:`cases.solver`)."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from cases import registry
 from cases.runfolder import Run
+
+from .align import first_crossing
 
 
 def guard_ratio(run: Run) -> np.ndarray | None:
@@ -30,16 +30,7 @@ def guard_broken_at(run: Run) -> float | None:
     r = guard_ratio(run)
     if r is None:
         return None
-    t = run.series["t_tff"].values
-    above = np.nonzero(r >= 1.0)[0]
-    if above.size == 0:
-        return None
-    k = int(above[0])
-    if k == 0 or not (r[k - 1] > 0 and math.isfinite(r[k - 1])):
-        return float(t[k])
-    y0, y1 = math.log10(r[k - 1]), math.log10(r[k])
-    f = -y0 / (y1 - y0) if y1 > y0 else 1.0
-    return float(t[k - 1] + f * (t[k] - t[k - 1]))
+    return first_crossing(run.series["t_tff"].values, r, 1.0)
 
 
 def guard_label(run: Run) -> str:
