@@ -24,6 +24,7 @@ from runner.study import plan_jobs, run_study
 
 from .align import QUASI_STATIC_WINDOW, crossing_time, rms_log_difference, time_lag
 from .guard import guard_broken_at
+from .styles import method_styles
 
 #: The event whose timing the Jeans check refers to: rho_max first reaching this [g/cm^3].
 EVENT_DENSITY = 1e-14
@@ -156,13 +157,7 @@ def plot_speed_accuracy(rows: list[StudyRow], out: Path) -> Path:
                 ("rms_other", "RMS log rho_cen vs other method's finest [dex]"),
                 ("lag_other", "|lag| vs other method's finest [t_ff]")]
     fig, axes = plt.subplots(2, 2, figsize=(9, 7))
-    methods, cycle = {}, 0
-    for name in dict.fromkeys(r.solver for r in rows):
-        entry = registry.find(name)
-        colour = entry.style.get("color") if entry is not None else None
-        if colour is None:  # methods without a colour of their own take the cycle's next
-            colour, cycle = f"C{cycle}", cycle + 1
-        methods[name] = dict(color=colour, marker=entry.marker if entry is not None else "o")
+    methods = method_styles(r.solver for r in rows)
     for ax, (key, label) in zip(axes.ravel(), measures):
         for solver, st in methods.items():
             pts = [r for r in rows if r.solver == solver and getattr(r, key) is not None

@@ -31,6 +31,7 @@ from cases.runfolder import Run
 
 from .align import crossing_time, value_at
 from .reference import Estimate, Reference, combine, richardson
+from .styles import method_styles
 
 #: rho_max thresholds [g/cm^3] whose crossing times are quantities of interest.
 TIME_DENSITIES = (1e-15, 1e-14, 1e-13)
@@ -210,13 +211,7 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
     nrow = max(1, math.ceil(len(qs) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.2 * nrow), squeeze=False)
     methods = methods_of(runs)
-    style, cycle = {}, 0
-    for m in methods:
-        entry = registry.find(m)
-        colour = entry.style.get("color") if entry is not None else None
-        if colour is None:
-            colour, cycle = f"C{cycle}", cycle + 1
-        style[m] = dict(color=colour, marker=entry.marker if entry is not None else "o")
+    style = method_styles(methods)
     for ax, q in zip(axes.ravel(), qs):
         for solver in methods:
             # the reference of a method's runs is the next method's extrapolation (registry
