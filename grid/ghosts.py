@@ -7,29 +7,39 @@ from . import boundary_kernels as bk
 from .levels import STAGGER, Level
 
 
+def fill_level(lev: Level, base: Level, name: str, boundaries, parent=None,
+               corner=None) -> None:
+    """Ghosts of field ``name`` of one level.
+
+    The base (``parent`` None) takes its physical boundaries; a finer level is prolonged
+    from ``parent`` (the parent's array of the field, ``corner`` the parent cell under the
+    child's first cell), and a reflecting side of the base stays reflecting where the
+    level touches it (the mirror plane).
+    """
+    lev.exchange(name)
+    arr = getattr(lev, name)
+    stag = STAGGER[name]
+    if parent is not None:
+        bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng)
+    for ax in range(3):
+        for side, kind in zip(("lower", "upper"), boundaries[ax]):
+            if parent is None or (kind == "reflect" and _touches(lev, base, ax, side)):
+                bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+
+
 def fill_ghosts(levels: list[Level], boundaries, names=("rho", "vx", "vy", "vz")) -> None:
-    """Fill the ghosts of ``names`` on every level, coarse to fine.
+    """Fill the ghosts of ``names`` on every level, coarse to fine (:func:`fill_level`).
 
     ``boundaries`` is ((x_lower, x_upper), (y_lower, y_upper), (z_lower, z_upper)) of the
-    base; children take everything from their parent except a reflecting side, which
-    stays a reflecting side on every level (the mirror plane).
+    base.
     """
-    for lev_index, lev in enumerate(levels):
+    for k, lev in enumerate(levels):
         for name in names:
-            lev.exchange(name)
-            arr = getattr(lev, name)
-            stag = STAGGER[name]
-            if lev_index == 0:
-                for ax in range(3):
-                    for side, kind in zip(("lower", "upper"), boundaries[ax]):
-                        bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+            if k == 0:
+                fill_level(lev, levels[0], name, boundaries)
             else:
-                parent = getattr(levels[lev_index - 1], name)
-                bk.prolong_ghosts(parent, arr, stag, lev.ratio, lev.corner, lev.ng)
-                for ax in range(3):
-                    for side, kind in zip(("lower", "upper"), boundaries[ax]):
-                        if kind == "reflect" and _touches(lev, levels[0], ax, side):
-                            bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+                fill_level(lev, levels[0], name, boundaries, getattr(levels[k - 1], name),
+                           lev.corner)
 
 
 def _touches(lev: Level, base: Level, ax: int, side: str) -> bool:

@@ -49,8 +49,8 @@ import time
 import numpy as np
 
 from . import boundary_kernels as bk
-from .ghosts import _touches, fill_ghosts
-from .levels import STAGGER, VELOCITIES, Level
+from .ghosts import _touches, fill_ghosts, fill_level
+from .levels import VELOCITIES, Level
 from .operators import source_step, sweep_order, transport_sweep
 
 FIELDS = ("rho", "vx", "vy", "vz", "phi")
@@ -164,20 +164,11 @@ class Subcycler:
         lev = sim.levels[k]
         base = sim.levels[0]
         for name in names:
-            lev.exchange(name)
-            arr = getattr(lev, name)
-            stag = STAGGER[name]
             if k == 0:
-                for ax in range(3):
-                    for side, kind in zip(("lower", "upper"), sim.boundaries[ax]):
-                        bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+                fill_level(lev, base, name, sim.boundaries)
                 continue
             src, shift = self._parent_source(k, name, t)
-            bk.prolong_ghosts(src, arr, stag, lev.ratio, lev.corner - shift, lev.ng)
-            for ax in range(3):
-                for side, kind in zip(("lower", "upper"), sim.boundaries[ax]):
-                    if kind == "reflect" and _touches(lev, base, ax, side):
-                        bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+            fill_level(lev, base, name, sim.boundaries, src, lev.corner - shift)
 
     # --- gravity --------------------------------------------------------------------------
     def _child_faces(self, k: int) -> tuple:
