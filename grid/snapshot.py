@@ -136,6 +136,17 @@ def _covered(parent: dict, child: dict) -> np.ndarray:
     return mask
 
 
+def _uncovered(levels: list[dict]) -> list[np.ndarray]:
+    """Per level, the cells (bool, the level's shape) that no finer level covers."""
+    out = []
+    for k, lev in enumerate(levels):
+        keep = np.ones(lev["rho"].shape, dtype=bool)
+        if k + 1 < len(levels):
+            keep &= ~_covered(lev, levels[k + 1])
+        out.append(keep)
+    return out
+
+
 class GridSnapshots(SnapshotFormat):
     """The reader of nested-grid snapshots (this module's layout) for compare and the
     studies."""
@@ -178,10 +189,7 @@ class GridSnapshots(SnapshotFormat):
             mirror = bool(f.attrs.get("mirror_z", 0))
         levels = read_levels(path)
         pos, mass, rho = [], [], []
-        for k, lev in enumerate(levels):
-            keep = np.ones(lev["rho"].shape, dtype=bool)
-            if k + 1 < len(levels):
-                keep &= ~_covered(lev, levels[k + 1])
+        for lev, keep in zip(levels, _uncovered(levels)):
             idx = np.argwhere(keep)
             pos.append(lev["origin"] + (idx + 0.5) * lev["dx"])
             rho.append(lev["rho"][keep])
@@ -201,9 +209,6 @@ class GridSnapshots(SnapshotFormat):
             mirror = bool(f.attrs.get("mirror_z", 0))
         levels = read_levels(path)
         total = 0.0
-        for k, lev in enumerate(levels):
-            keep = np.ones(lev["rho"].shape, dtype=bool)
-            if k + 1 < len(levels):
-                keep &= ~_covered(lev, levels[k + 1])
+        for lev, keep in zip(levels, _uncovered(levels)):
             total += float(lev["rho"][keep].sum()) * lev["dx"] ** 3
         return total * (2.0 if mirror else 1.0)
