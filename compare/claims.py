@@ -351,13 +351,22 @@ def ev_medium_lags(ctx: Context, p: dict) -> Outcome:
                    all(x is not None and abs(x) < p["limit"] for x in lags))
 
 
-def ev_count(ctx: Context, p: dict) -> Outcome:
+def _counted(ctx: Context, p: dict) -> tuple[Fragments | None, Outcome | None]:
+    """The fragments of run ``p['run']`` at ``p['time']``, or the outcome that says why
+    they cannot be counted."""
     run = ctx.runs.get(p["run"])
     if run is None:
-        return Outcome("", None)
+        return None, Outcome("", None)
     f = fragments_near(run, p["time"], p)
     if f is None:
-        return Outcome(f"no snapshot at {p['time']:g}", None)
+        return None, Outcome(f"no snapshot at {p['time']:g}", None)
+    return f, None
+
+
+def ev_count(ctx: Context, p: dict) -> Outcome:
+    f, missing = _counted(ctx, p)
+    if f is None:
+        return missing
     n = f.count - (2 if p["besides_binary"] else 0)
     text = (f"{n:d} besides the binary at {p['time']:g}" if p["besides_binary"]
             else f"{_count(f.count)} at {p['time']:g}")
@@ -365,12 +374,9 @@ def ev_count(ctx: Context, p: dict) -> Outcome:
 
 
 def ev_count_below(ctx: Context, p: dict) -> Outcome:
-    run = ctx.runs.get(p["run"])
-    if run is None:
-        return Outcome("", None)
-    f = fragments_near(run, p["time"], p)
+    f, missing = _counted(ctx, p)
     if f is None:
-        return Outcome(f"no snapshot at {p['time']:g}", None)
+        return missing
     return Outcome(f"{_count(f.count)} at {p['time']:g}", f.count < 2)
 
 
