@@ -7,8 +7,13 @@ analytic potential, and times the peers a user would pick instead on the same
 matrix and right-hand side, at the same tolerance (||b - A phi||_2 <= 1e-8 ||b||_2),
 in the same run: scipy's unpreconditioned conjugate gradients (the baseline),
 pyamg's smoothed-aggregation algebraic multigrid as a CG preconditioner, and PETSc's
-CG with its algebraic multigrid GAMG.  Each peer's set-up (hierarchy build) and solve
-are timed apart; the JSON names every peer and the settings tried.
+CG with its algebraic multigrid GAMG.  On a single level a user could also drop the
+iteration altogether: the free-space FFT convolution (Hockney & Eastwood zero padding,
+:func:`grid.poisson_fft.solve_isolated_fft` on scipy's FFT) is run on the same density and
+both potentials are measured against the analytic one, since the FFT solves the
+continuum problem rather than the 7-point matrix.  Each peer's set-up (hierarchy or
+Green's function build) and solve are timed apart; the JSON names every peer and the
+settings tried.
 
 The density/potential pairs (uniform sphere, Gaussian) are used by the tests too.
 """
@@ -18,12 +23,18 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy
 from scipy.special import erf
 
 from cases.geometry import LevelGeometry, level_geometries
 from cases.spec import load_case
 from cases.units import M_SUN, G
-from grid.poisson_fft import laplacian_matrix, solve_scipy_cg
+from grid.poisson_fft import (
+    isolated_green_hat,
+    laplacian_matrix,
+    solve_isolated_fft,
+    solve_scipy_cg,
+)
 from grid.poisson_kernels import poisson_rhs
 
 #: Relative residual every solver stops at, ||b - A phi||_2 <= PEER_RTOL ||b||_2 (the
@@ -202,6 +213,9 @@ def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
             ref_iters.append(ref["iterations"])
             ref_diff = max(ref_diff, _rel_error(ref_phi, phi[lv]))
         peers = _peers(matrices, rhss, phi, PEER_RTOL)
+        if len(geometries) == 1:
+            peers["fft_isolated"] = peer_fft_isolated(geometries[0], rho[0], phi[0],
+                                                      radius, mass)
         peers["scipy_cg"] = {"available": True, "settings": "scipy.sparse.linalg.cg, no "
                              f"preconditioner, rtol={PEER_RTOL:g}, zero guess",
                              "setup_seconds": 0.0, "seconds": ref_seconds,
@@ -284,6 +298,29 @@ def peer_petsc_gamg(matrix, b: np.ndarray, rtol: float) -> dict:
     for obj in (ksp, a, vb, vx):
         obj.destroy()
     return out
+
+
+def peer_fft_isolated(geometry: LevelGeometry, rho: np.ndarray, phi: np.ndarray,
+                      radius: float, mass: float) -> dict:
+    """The free-space FFT convolution on one level: set-up (the Green's function and its
+    transform) and solve timed apart; the error of its potential and of ours against the
+    analytic uniform-sphere potential (max norm relative to max |phi|).  Its boundary is
+    the exact free-space one where ours takes multipole boundary values, and it convolves
+    the piecewise-constant density with the exact kernel where ours solves the 7-point
+    operator, so the two errors differ by the multigrid's discretisation error."""
+    start = time.perf_counter()
+    green_hat = isolated_green_hat(geometry.shape, geometry.dx)
+    setup = time.perf_counter() - start
+    start = time.perf_counter()
+    phi_fft = solve_isolated_fft(rho, geometry.dx, G, green_hat)
+    seconds = time.perf_counter() - start
+    exact = uniform_sphere_potential(geometry, radius, mass)
+    return {"available": True, "version": f"scipy {scipy.__version__}",
+            "settings": "zero-padded (2n)^3 real FFT convolution with the cube-integrated "
+                        "1/r kernel, scipy.fft workers=2; no tolerance (direct method)",
+            "setup_seconds": setup, "seconds": seconds, "iterations": 0,
+            "rel_error": _rel_error(phi_fft, exact), "ours_rel_error": _rel_error(phi, exact),
+            "rel_difference": _rel_error(phi_fft, phi)}
 
 
 def _peers(matrices, rhss, phis, rtol: float) -> dict:

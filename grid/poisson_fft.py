@@ -65,7 +65,31 @@ def solve_periodic_fft(rho: np.ndarray, dx: float, grav: float) -> np.ndarray:
     return scipy.fft.irfftn(phi_hat, s=rho.shape, workers=_WORKERS)
 
 
-def solve_isolated_fft(rho: np.ndarray, dx: float, grav: float) -> np.ndarray:
+def isolated_green_hat(shape: tuple[int, int, int], dx: float) -> np.ndarray:
+    """The transformed free-space Green's function of :func:`solve_isolated_fft`.
+
+    Depends only on the grid, so a caller solving many densities on one grid builds
+    it once (the set-up of the FFT method).
+
+    Parameters
+    ----------
+    shape : tuple (nx, ny, nz)
+        Grid shape [cells].
+    dx : float
+        Cell size [cm].
+
+    Returns
+    -------
+    numpy.ndarray (2nx, 2ny, nz + 1), complex
+        rfftn of the cube-integrated 1/|r| on the zero-padded grid [cm^2].
+    """
+    nx, ny, nz = shape
+    green = free_space_green(nx, ny, nz, float(dx), NEAR_CELLS)
+    return scipy.fft.rfftn(green, workers=_WORKERS)
+
+
+def solve_isolated_fft(rho: np.ndarray, dx: float, grav: float,
+                       green_hat: np.ndarray | None = None) -> np.ndarray:
     """Free-space potential of a cell-wise constant density (Hockney zero padding).
 
     phi_ijk = -G sum_lmn rho_lmn g(i-l, j-m, k-n), g the integral of 1/|r| over
@@ -80,6 +104,8 @@ def solve_isolated_fft(rho: np.ndarray, dx: float, grav: float) -> np.ndarray:
         Cell size [cm].
     grav : float
         Gravitational constant [cm^3 g^-1 s^-2].
+    green_hat : numpy.ndarray, optional
+        :func:`isolated_green_hat` of this grid (built here when not given).
 
     Returns
     -------
@@ -88,12 +114,11 @@ def solve_isolated_fft(rho: np.ndarray, dx: float, grav: float) -> np.ndarray:
     """
     rho = np.asarray(rho, dtype=np.float64)
     nx, ny, nz = rho.shape
-    green = free_space_green(nx, ny, nz, float(dx), NEAR_CELLS)
+    if green_hat is None:
+        green_hat = isolated_green_hat(rho.shape, dx)
     padded = (2 * nx, 2 * ny, 2 * nz)
-    conv = scipy.fft.irfftn(
-        scipy.fft.rfftn(rho, s=padded, workers=_WORKERS)
-        * scipy.fft.rfftn(green, workers=_WORKERS),
-        s=padded, workers=_WORKERS)
+    conv = scipy.fft.irfftn(scipy.fft.rfftn(rho, s=padded, workers=_WORKERS) * green_hat,
+                            s=padded, workers=_WORKERS)
     return -grav * conv[:nx, :ny, :nz]
 
 

@@ -521,13 +521,20 @@ def test_bench_poisson_quick():
 
 
 def test_bench_poisson_peers_at_the_same_tolerance():
-    """Every peer (scipy CG, pyamg SA-CG, PETSc GAMG-CG) is run on the same matrix and
+    """Every iterative peer (scipy CG, pyamg SA-CG, PETSc GAMG-CG) is run on the same matrix and
     right-hand side and stops at ||b - A x|| <= 1e-8 ||b|| (the recomputed residual may
     exceed it by round-off: bound 1.1e-8).  Their potentials differ from ours by at most
     kappa(A) x 2e-8: kappa of the 32^3 Laplacian is ~(4/pi^2) 33^2 = 441, so < 1e-5."""
     out = bench_poisson(cells=32)
     peers = out["peers"]
-    assert set(out["peers_tried"]) == {"scipy_cg", "pyamg_sa_cg", "petsc_gamg_cg"}
+    assert set(out["peers_tried"]) == {"scipy_cg", "pyamg_sa_cg", "petsc_gamg_cg",
+                                       "fft_isolated"}
+    fft = peers.pop("fft_isolated")
+    assert fft["iterations"] == 0 and fft["seconds"] > 0 and fft["setup_seconds"] > 0
+    # both measured against the analytic potential of the same sphere; a sanity bound
+    # only (a wrong sign, factor or boundary gives an O(1) error): 0.05 is the relative
+    # mass error of a sphere of 8-cell radius resolved to half a cell in its surface
+    assert 0 < fft["ours_rel_error"] < 0.05 and 0 < fft["rel_error"] < 0.05
     for name, p in peers.items():
         if not p["available"]:
             pytest.skip(f"{name}: {p['settings']}")
