@@ -532,8 +532,8 @@ def test_bench_poisson_peers_at_the_same_tolerance():
     fft = peers.pop("fft_isolated")
     assert fft["iterations"] == 0 and fft["seconds"] > 0 and fft["setup_seconds"] > 0
     # both measured against the analytic potential of the same sphere; a sanity bound
-    # only (a wrong sign, factor or boundary gives an O(1) error): 0.05 is the relative
-    # mass error of a sphere of 8-cell radius resolved to half a cell in its surface
+    # only, not an accuracy claim: a wrong sign, factor or boundary gives an O(1) error,
+    # while the measured errors are 1.1e-3 (multigrid) and 2.7e-3 (FFT) at 32^3
     assert 0 < fft["ours_rel_error"] < 0.05 and 0 < fft["rel_error"] < 0.05
     for name, p in peers.items():
         if not p["available"]:
