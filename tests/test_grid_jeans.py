@@ -1,9 +1,18 @@
 """Jeans instability in a periodic box: omega^2 = c^2 k^2 - 4 pi G rho0.
 
 lambda = 2 lambda_J grows as cosh(gamma t), gamma^2 = 3 pi G rho0; lambda = lambda_J / 2
-oscillates with omega^2 = 12 pi G rho0.  Both within 5%, with the gravity of the periodic
-PETSc multigrid (grid.poisson) and of the FFT reference (grid.poisson_fft) on 64 cells
-per wavelength.
+oscillates with omega^2 = 12 pi G rho0, with the gravity of the periodic PETSc multigrid
+(grid.poisson) and of the FFT reference (grid.poisson_fft) on 64 cells per wavelength.
+
+Bounds from the truncation errors.  Frequency: the 7-point operators give
+c^2 k^2 (1 - (k dx)^2 / 12) for the pressure term and leave the gravity term exact, so
+omega is low by (c k / omega)^2 (k dx)^2 / 24 = (k dx)^2 / 18 = 5.4e-4; bound twice that
+(measured -4.7e-4 with FFT; -7.6e-3, -1.9e-3, -4.7e-4, -1.2e-4 for 16 ... 128 cells:
+second order).  Growth rate: the error is first order in the time step and does not
+fall with dx (measured +1.0%, 0.87%, 0.83%, 0.61% for 16 ... 128 cells, where the 60
+outputs set the step; +1.35% with 6 outputs at 64 cells: about 0.16 gamma dt); bound
+gamma dt / 2 (the rate error of an explicit first-order update) + (k dx)^2 / 12, with
+gamma dt <= 3 / 60 = 0.05 here, i.e. 2.6%.
 """
 
 from __future__ import annotations
@@ -69,7 +78,8 @@ def test_jeans_growth_rate(kind):
     t, a = run_mode(2 * jeans_length(), 3.0 / gamma, kind)
     g_num = np.arccosh(a[-1] / AMP) / t[-1]
     print("growth rate ratio", g_num / gamma)
-    assert g_num == pytest.approx(gamma, rel=0.05)
+    gamma_dt = 3.0 / 60  # the outputs limit the step to t_end / 60
+    assert g_num == pytest.approx(gamma, rel=0.5 * gamma_dt + (2 * math.pi / N) ** 2 / 12)
 
 
 @pytest.mark.parametrize("kind", ["fft", "multigrid"])
@@ -81,4 +91,4 @@ def test_jeans_oscillation_frequency(kind):
     assert len(crossings) >= 3
     w_num = math.pi / np.mean(np.diff(crossings))
     print("frequency ratio", w_num / omega)
-    assert w_num == pytest.approx(omega, rel=0.05)
+    assert w_num == pytest.approx(omega, rel=2 * (2 * math.pi / N) ** 2 / 18)

@@ -192,10 +192,19 @@ def test_multipole_moments_against_numpy():
 def test_multipole_faces_converge_to_direct_sum():
     """Face potentials against a direct sum over the cells, for an elongated, offset
     Gaussian of size a: the truncation error (hexadecapole, the cloud being symmetric
-    about its centre of mass) falls ~(a / r)^4, i.e. ~16x when a halves."""
+    about its centre of mass) falls ~(a / r)^4, i.e. ~16x when a halves.
+
+    Bound from the analytic hexadecapole term: for a Gaussian of widths (s1, s2, s2)
+    <r^4 P4> = 3 (s1^2 - s2^2)^2, so on the long axis at distance d the relative error
+    is 3 (s1^2 - s2^2)^2 / d^4 (1.41e-3 and 8.8e-5 here; measured 1.50e-3, 8.7e-5).
+    Each error must lie within 25% of it (the l = 6 term, ~(s1 / d)^2 of it, and the
+    discrete moments)."""
     g = single(24)
     errors = []
+    estimates = []
     for width in (SIGMA, SIGMA / 2):
+        d_face = 0.5 * BOX - 0.1 * RADIUS       # centre of mass to the nearest face
+        estimates.append(3.0 * ((1.5 * width) ** 2 - width**2) ** 2 / d_face**4)
         x = g.centres(0)[:, None, None] - 0.1 * RADIUS
         y = g.centres(1)[None, :, None]
         z = g.centres(2)[None, None, :]
@@ -213,7 +222,8 @@ def test_multipole_faces_converge_to_direct_sum():
                                for p in pts])
             worst = max(worst, np.max(np.abs(faces[face].ravel()[::5] / direct - 1.0)))
         errors.append(worst)
-    assert errors[0] < 2e-3, errors
+    for err, est in zip(errors, estimates):
+        assert 0.75 * est < err < 1.25 * est, (errors, estimates)
     assert errors[1] < errors[0] / 12, errors
 
 
@@ -238,6 +248,8 @@ def test_galerkin_coarse_operators_for_uneven_coarsening():
     solver.close()
     rhs = poisson_rhs(rho, 4 * np.pi * G * g.dx**2, rhs_faces, boundary_codes())
     ref, _ = solve_scipy_cg(laplacian_matrix(g.shape, boundary_codes()), rhs, rtol=1e-11)
+    # kappa(A) = 11.9 for 48 x 48 x 3: the rtol 1e-8 solve is within 12 x 1e-8 (measured
+    # 2.9e-9); even level: kappa 415 x 2 x rtol 1e-11 = 8e-9 worst case, measured 3.7e-13.
     assert stats["iterations"] <= 12
     assert rel_max_error(phi, ref) < 1e-7
     # Forced on an even level: the same potential as the rediscretised hierarchy.
@@ -257,6 +269,9 @@ def test_gaussian_single_level_second_order():
     """Max error against -G M erf(r / sqrt(2) sigma) / r falls ~4x per doubling.
 
     Measured (16, 32, 64 cells): 4.1e-2, 1.2e-2, 3.1e-3 -> orders 1.8, 1.95.
+    Bound 4e-3 from the 7-point operator's leading truncation error, dphi ~ -(dx^2 / 20)
+    4 pi G rho (its dx^2 / 12 sum of fourth derivatives, averaged over directions): at
+    the centre 0.05 (dx / sigma)^2 = 3.1e-3 at 64 cells; 4e-3 is 1.3x that estimate.
     """
     errors = []
     for n in (16, 32, 64):
@@ -273,6 +288,9 @@ def test_uniform_sphere_single_level_converges():
 
     Measured: RMS error 6.9e-4, 1.7e-4, 4.3e-5 (order 1.98, 2.00); max error
     (at the surface, set by the staircase) 2.4e-3, 1.1e-3, 3.9e-4 (order 1.1, 1.5).
+    Bounds from the orders: RMS second order (> 1.8 allows the pre-asymptotic range),
+    the surface maximum at least first order per doubling (> 0.9) and overall from 16 to
+    64 cells (the 64-cell error below a quarter of the 16-cell one).
     """
     rms, worst = [], []
     for n in (16, 32, 64):
@@ -285,7 +303,7 @@ def test_uniform_sphere_single_level_converges():
     max_order = np.log2(np.array(worst[:-1]) / np.array(worst[1:]))
     assert np.all(rms_order > 1.8), (rms, rms_order)
     assert np.all(max_order > 0.9), (worst, max_order)
-    assert worst[-1] < 6e-4
+    assert worst[-1] < worst[0] / 4
 
 
 def covered(parent: LevelGeometry, child: LevelGeometry) -> tuple[slice, ...]:
@@ -301,6 +319,8 @@ def test_nested_gaussian_error_set_by_finest_dx():
     Measured finest-level max errors 7.9e-3 (n = 16) and 1.9e-3 (n = 32): order
     2.05.  For n = 16 the finest level has the cells of a uniform 64^3 level,
     whose error on those cells is 1.2e-2: the nested error is set by the finest dx.
+    Bounds: second order (> 1.8); not above the uniform finest-dx grid by more than 20%,
+    the share allowed for boundary values interpolated from the 2x coarser parent.
     """
     sigma = SIGMA / 2
 
@@ -331,6 +351,10 @@ def test_nested_uniform_sphere():
     The sphere's surface lies outside the finest levels, so their error is the
     base level's error at their faces: it must not exceed it (1.34e-3 vs 2.4e-3
     for n = 16 as measured) and falls with the base dx (to 3.7e-4: order 1.8).
+    The 7-point operator is exact for the quadratic potential inside the sphere, so the
+    finest levels' error is discrete-harmonic and by the maximum principle at most their
+    boundary error, the parent's: bound 1.1 x the base error (10% for the overshoot of
+    the cubic boundary interpolation); order > 1.5 for the base's smooth interior error.
     """
     finest = {}
     for base in (16, 32):
@@ -347,7 +371,10 @@ def test_nested_uniform_sphere():
 
 @pytest.mark.parametrize("cells", [32, 64])
 def test_iterations_do_not_grow(cells):
-    """CG + PCMG to rtol 1e-8: 32^3 and 64^3 take the same few iterations (<= 10)."""
+    """CG + PCMG to rtol 1e-8: 32^3 and 64^3 take the same few iterations (<= 10).
+
+    Multigrid reduces the residual by a factor independent of dx: measured 7 iterations
+    at both sizes (~0.07 per iteration); the bound 10 says the count does not grow."""
     _, stats = solve_levels([single(cells)], sphere)
     assert stats[0]["pc_type"] == "mg" and stats[0]["ksp_type"] == "cg"
     assert stats[0]["rel_residual"] <= 1e-8
@@ -361,7 +388,10 @@ def test_iterations_do_not_grow_128():
 
 
 def test_periodic_matches_fft():
-    """Periodic multigrid = FFT solve of the same 7-point operator to ~1e-9."""
+    """Periodic multigrid = FFT solve of the same 7-point operator to ~1e-9.
+
+    Both solve one linear system: the difference is at most kappa(A) x rtol, kappa of the
+    zero-mean 32^3 periodic Laplacian 12 / (4 sin^2(pi / 32)) = 312, so 3e-10 < 1e-9."""
     g = single(32)
     rng = np.random.default_rng(7)
     rho = gaussian(g) * (1.0 + 0.3 * rng.standard_normal(g.shape))
@@ -399,7 +429,8 @@ def test_multipole_boundary_against_hockney():
 
 def test_warm_start_second_solve_is_free():
     """The same density again: 0 iterations; a density moved by 1% of a cell: fewer
-    iterations than from zero."""
+    iterations than from zero.  With 0 iterations the initial guess (the first
+    solution) is returned unchanged: the second potential equals the first exactly."""
     g = single(32)
     rho = gaussian(g)
     solver = NestedPoisson([g], G=G)
@@ -415,12 +446,15 @@ def test_warm_start_second_solve_is_free():
     assert n_first >= 5
     assert n_second == 0
     assert n_moved < n_first
-    assert rel_max_error(second, first) < 1e-7
+    assert rel_max_error(second, first) == 0.0
 
 
 @pytest.mark.parametrize("levels", ["single", "nested"])
 def test_mirror_z_matches_full_domain(levels):
-    """A z-symmetric density: the z >= 0 half solve equals the full-domain one."""
+    """A z-symmetric density: the z >= 0 half solve equals the full-domain one.
+
+    Solver tolerance: the worst case kappa(A) x rtol is 415 x 1e-8 = 4e-6 for 32^3;
+    bound 1e-7 is tighter, from measurement (1.7e-9 to 5.9e-9 on the levels)."""
     full = [single(32)] if levels == "single" else nested(32)
     half = [single(32, mirror_z=True)] if levels == "single" else nested(32, mirror_z=True)
 
@@ -498,7 +532,10 @@ def test_input_validation():
 
 
 def test_scipy_reference_same_solution():
-    """scipy CG on the same matrix and b reproduces the multigrid potential."""
+    """scipy CG on the same matrix and b reproduces the multigrid potential.
+
+    Solver tolerance: kappa(A) = 234 for 24^3 times 2 x rtol 1e-10 gives a worst case
+    4.7e-8; bound 1e-8 is tighter, from measurement (3.6e-11)."""
     g = single(24)
     rho = gaussian(g)
     solver = NestedPoisson([g], G=G, rtol=1e-10)

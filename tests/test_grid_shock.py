@@ -5,6 +5,13 @@ t = 0.2 on 128 cells along the tube (4 x 4 periodic across).  Measured (C_visc =
 L1 density error 9.3e-3 (relative to the mean density), shock 0.29 cells from the exact
 position, plateau ripple 0.16%, overshoot behind the shock 0.2%.  Overshoot behind the
 shock for C_visc = 0 / 0.1 / 0.5: 6.6% / 4.7% / 0.6% (docs/grid.md).
+
+Bounds: the L1 error of a shock-capturing scheme is first order (the shock is spread
+over a fixed number of cells), so it must fall at least 2^0.8 from 64 to 128 cells
+(measured 1.73e-2 -> 9.3e-3, order 0.89); conservation fixes the shock speed, so its
+half-density point lies within half the ~3-cell profile (1.5 cells) of the exact one;
+ripple and overshoot below 1% is an accuracy requirement (measured 0.16% and 0.16%
+at 128 cells).  Planar symmetry and axis agreement are round-off (1e-12).
 """
 
 from __future__ import annotations
@@ -139,14 +146,18 @@ def test_shock_tube_each_axis(axis):
     x, rho, _ = run_tube(axis, viscosity=2.0)
     assert np.max(np.abs(rho - rho[:, :1, :1])) < 1e-12 * RHO_L  # planar to round-off
     l1, shock_off, ripple, overshoot = tube_errors(x, rho)
-    assert l1 < 0.015
+    l1_coarse = tube_errors(*run_tube(axis, viscosity=2.0, n=N // 2)[:2])[0]
+    assert l1 < l1_coarse / 2**0.8, (l1_coarse, l1)
     assert shock_off < 1.5
     assert ripple < 0.01
     assert overshoot < 0.01
 
 
 def test_viscosity_damps_post_shock_overshoot():
-    """C_visc = 0 leaves a ~7% spike behind the shock; the default 0.1 keeps it below 5%."""
+    """C_visc = 0 leaves a ~7% spike behind the shock; the default 0.1 keeps it below 5%.
+
+    The ordering is the physics (more viscosity, less overshoot).  The 5% and 2% bounds
+    are empirical: measured 4.7% and 0.6% (1.06x and 3.3x inside)."""
     over = {c: tube_errors(*run_tube(0, viscosity=c)[:2])[3] for c in (0.0, 0.1, 0.5)}
     assert over[0.0] > over[0.1] > over[0.5]
     assert over[0.1] < 0.05

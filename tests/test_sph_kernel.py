@@ -1,4 +1,11 @@
-"""M4 kernel: normalisation, gradient, continuity; softened gravity kernels vs Gauss."""
+"""M4 kernel: normalisation, gradient, continuity; softened gravity kernels vs Gauss.
+
+Bounds: central differences with step d = 1e-6 err by d^2 / 6 times the third derivative
+(~1e-12) plus round-off eps / d ~ 1e-10, so 1e-7 (1e-6 relative for dW/dh); across a
+break a continuous function changes by at most 2d times its slope (~1e-10) over
+2d = 2e-10, bound 1e-8; the Gauss integrals are of piecewise polynomials (degree <= 5)
+that quad integrates exactly, so their bound is round-off (1e-10).
+"""
 
 import math
 
@@ -13,7 +20,8 @@ def test_normalisation_3d():
     # int W dV = int_0^2 4 pi q^2 w(q) / pi dq = 1 (eq. 3)
     val, err = quad(lambda q: 4.0 * q * q * w_cubic(q), 0.0, 2.0, points=[1.0],
                     epsabs=1e-13, epsrel=1e-13)
-    assert abs(val - 1.0) < 1e-6
+    # exact: the integral is 1; quad's own error estimate is 1e-14
+    assert abs(val - 1.0) < 1e-12
 
 
 @pytest.mark.parametrize("q", np.linspace(0.01, 2.3, 47))
