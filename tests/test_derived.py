@@ -1,4 +1,11 @@
-"""Derived quantities against the paper's numbers (physics brief)."""
+"""Derived quantities against the paper's numbers (physics brief).
+
+Bounds are the rounding of the quoted numbers (half a unit in their last digit: 0.005
+for alpha = 0.26, rho_crit = 6.6e-24 N^2 within 0.05 / 6.6), except t_ff, whose quoted
+five digits depend on the paper's G and M_sun (6.67-6.674e-8, 1.989-1.99e33 move it by
+up to 5.5e-4: bound 1e-3, measured 4.0e-4), and rho0, whose quoted 3.82e-18 is 0.56%
+above 3 M / (4 pi R^3) with M_sun = 1.989e33 (it is the value for 2e33): bound 1%.
+"""
 
 import math
 
@@ -16,7 +23,7 @@ def bb93():
 
 def test_bb93_free_fall_time_matches_quoted(bb93):
     d = derive(bb93)
-    assert abs(d.t_ff / 1.0774e12 - 1) < 0.005
+    assert abs(d.t_ff / 1.0774e12 - 1) < 1e-3
     assert d.t_ff_quoted == 1.0774e12
 
 
@@ -33,7 +40,7 @@ def test_bb93_density(bb93):
 @pytest.mark.parametrize("n", [1e4, 2e4, 3e4, 8e4])
 def test_rho_crit_scaling(bb93, n):
     rc = critical_density(M_SUN, n, 50, 1.66e4)
-    assert abs(rc / n**2 / 6.6e-24 - 1) < 0.05
+    assert abs(rc / n**2 / 6.6e-24 - 1) < 0.05 / 6.6
 
 
 def test_rho_crit_is_where_jeans_mass_equals_resolvable_mass(bb93):
@@ -44,8 +51,8 @@ def test_rho_crit_is_where_jeans_mass_equals_resolvable_mass(bb93):
 
 def test_bb79_alpha_beta():
     d = derive(load_case("bb79"))
-    assert abs(d.alpha - 0.25) < 0.01 and abs(d.beta - 0.21) < 0.01
-    assert abs(d.t_ff / 5.52e11 - 1) < 0.01
+    assert abs(d.alpha - 0.25) <= 0.005 and abs(d.beta - 0.21) <= 0.005
+    assert abs(d.t_ff / 5.52e11 - 1) < 1e-3
 
 
 def test_jeans_mass_formula():
@@ -68,7 +75,8 @@ def test_plan_inverts_eq7_and_finds_the_paper_hierarchy(bb93):
     p = plan(bb93, 1e-13)
     assert critical_density(M_SUN, p.n_particles, 50, 1.66e4) >= 1e-13
     assert critical_density(M_SUN, p.n_particles - 1, 50, 1.66e4) < 1e-13
-    assert 1.1e5 < p.n_particles < 1.4e5
+    # eq. 7 with the paper's ~7e-24 N^2 and the brief's 6.6e-24 N^2: 1.195e5 and 1.231e5
+    assert 1.19e5 < p.n_particles < 1.24e5
     assert p.grid_levels == 4  # the paper's four subgrids
     assert p.grid_rho_at_eta >= 1e-13
     assert plan(bb93, 1e-15).grid_levels < 4

@@ -85,7 +85,8 @@ def test_same_count_from_particles_and_grid(tmp_path, n):
     from_sph = find_fragments(sph_to_window(tmp_path, particles(centres), WINDOW), WINDOW)
     assert from_grid.count == n
     assert from_sph.count == n
-    # each found peak lies near a true centre
+    # each found peak lies near a true centre: within the clump's own 2 sigma, a quarter
+    # of the 8 sigma separation, so no peak can be matched to the wrong clump
     for found in (from_grid, from_sph):
         d = np.min(np.linalg.norm(found.positions[:, None, :] - centres[None], axis=2), axis=1)
         assert np.all(d < 2 * SIGMA)
@@ -101,7 +102,10 @@ def test_clumps_closer_than_resolution_are_one(tmp_path):
 def test_sph_deposit_conserves_mass(tmp_path):
     p = particles(clump_centres(1, 0.0))
     rho = sph_to_window(tmp_path, p, WINDOW)
-    assert abs(rho.sum() * WINDOW.dx**3 / p["mass"].sum() - 1) < 0.03
+    # The deposited mass is a mass-weighted mean of each kernel's cell-centre sum, and a
+    # cubic-lattice sum of W with h >= dx (h is floored at dx) is within 0.2% of 1 for any
+    # offset: bound 3e-3 (measured 1.9e-5).
+    assert abs(rho.sum() * WINDOW.dx**3 / p["mass"].sum() - 1) < 3e-3
 
 
 def test_threshold_and_min_mass_remove_clumps(tmp_path):

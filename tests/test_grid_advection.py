@@ -4,6 +4,12 @@ A Gaussian blob rho = 1 + exp(-r^2 / (2 sigma^2)), sigma = 0.08, moves with the 
 velocity (1, 0.5, 0) through a periodic unit box (N x N x 4 cells) for t = 1; pressure is
 negligible (c_s^2 = 1e-12).  Measured L1 errors for N = 24, 48, 96: 1.10e-2, 3.02e-3, 8.5e-4
 (ratios 3.65 and 3.54 per doubling).
+
+Bounds: a second-order scheme gains 4x per doubling; the van Leer limiter is first order
+at the blob's extremum, on a region that shrinks with dx, which lowers the observed
+order: ratio >= 3 (order 1.58).  The 96-cell bound 1.5e-3 is an accuracy requirement,
+3.7% of the blob's own L1 norm 2 pi sigma^2 = 0.040 (measured 8.5e-4, 2.1%).  Mass:
+round-off (1e-12).
 """
 
 from __future__ import annotations

@@ -6,6 +6,13 @@ The grid rho_cen(t) must follow it within 10% up to rho_cen = 30 rho0 (t = 0.913
 CI runs a reduced hierarchy (base 32^3, one 4x subgrid of 32^3, mirror_z); the slow test
 runs the case as defined (base 64^3 + two subgrids).  Outputs every 0.05 t_ff and at
 t(rho_c = 30 rho0) = 0.913 t_ff.
+
+The 10% is empirical, not derived: measured worst 2.1% (at 0.7 t_ff) on the CI hierarchy
+and 2.8% with base and subgrid of 16 cells, an observed order of 0.45 where a
+consistent scheme should converge.  The cold start has no Courant limit, so the outputs
+set the step, and the update is first order in time: after n equal steps the density
+rise is (1 + 1/n) times the exact one (2.0, 1.5 after one and two steps); that error
+does not shrink with dx.
 """
 
 from __future__ import annotations

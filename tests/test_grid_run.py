@@ -49,7 +49,11 @@ def test_run_folder_is_valid(small_run):
 
 
 def test_series_mass_matches_cloud(small_run):
-    """Initial mass = cloud + ambient medium in the box (cell-averaged IC, 0.5% on 16^3)."""
+    """Initial mass = cloud + ambient medium in the box (cell-averaged IC, 0.5% on 16^3).
+
+    Bound from the lattice-point count of the 4^3 sub-samples per cell (see
+    tests/test_initial_conditions.py): 2.5 / n^2 with n = 4 R / dx = 16, i.e. 1%
+    (measured 0.498%).  The drift is round-off: refluxing conserves mass exactly."""
     path, solver, _ = small_run
     spec = load_case("bb93", SMALL)
     run = read_run(path)
@@ -58,7 +62,7 @@ def test_series_mass_matches_cloud(small_run):
     rho0 = 3.0 * spec.cloud.mass * 1.989e33 / (4.0 * np.pi * r**3)
     v_cloud = 4.0 / 3.0 * np.pi * r**3
     expected = rho0 * v_cloud + spec.grid.ambient_density * rho0 * (box**3 - v_cloud)
-    assert run.series["mass"].values[0] == pytest.approx(expected, rel=5e-3)
+    assert run.series["mass"].values[0] == pytest.approx(expected, rel=2.5 / 16**2)
     m = run.series["mass"].values + run.series["mass_outflow"].values
     print("relative mass drift", m[-1] / m[0] - 1.0)
     assert abs(m[-1] / m[0] - 1.0) < 1e-12  # refluxed levels, outflow counted

@@ -1,11 +1,24 @@
-"""Initial conditions: particles and grid levels from the spec."""
+"""Initial conditions: particles and grid levels from the spec.
+
+Bounds: masses and nesting are round-off (1e-12, 1e-9).  The particle m = 2 amplitude
+(2%) and L_z (2%) are set by the lattice's discreteness, for which there is no closed
+form: measured at N = 1e4 m = 2 -1.1% / +0.6% / +1.0% (hcp / bcc / cubic), bb79 -0.2%,
+L_z -0.12% / +0.005% / -0.017%; the unperturbed 5000-particle lattice has an m = 2
+amplitude 0.0069 (bound 0.01).  The grid mass comes from sub-sampling each cell
+4^3 times, i.e. counting the points of a lattice of spacing dx / 4 inside the sphere of
+radius n = 4 R / dx spacings; the typical lattice-point discrepancy of a sphere is of
+order n points (sqrt(4 pi) n), relative 0.85 / n^2: bound 3x that, 2.5 / n^2 (2.4e-3 on
+the 32^3 base, n = 32; measured 7.4e-4 there and 1e-13 on the subgrids).  The grid
+m = 2 amplitude (2%) is the same sub-sampling, no closed form (measured -0.02% on the
+base, +0.95% on the first subgrid).
+"""
 
 import numpy as np
 import pytest
 
 from cases.derived import rho0
 from cases.geometry import level_geometries
-from cases.ic_grid import cell_averaged_density, make_grid_levels, sphere_box_volume
+from cases.ic_grid import SUBSAMPLE, cell_averaged_density, make_grid_levels, sphere_box_volume
 from cases.ic_particles import m2_amplitude, make_particles, perturbed_azimuth
 from cases.spec import load_case
 from cases.units import M_SUN
@@ -60,7 +73,8 @@ def test_grid_mass_per_level(bb93_small_grid):
         v_sphere = sphere_box_volume(spec.cloud.radius, g.origin, g.upper)
         v_box = np.prod([n * g.dx for n in g.shape])
         expect = r0 * v_sphere + amb * (v_box - v_sphere)
-        assert abs(lev.rho.sum() * g.dx**3 / expect - 1) < 0.01, g.index
+        n = spec.cloud.radius * SUBSAMPLE / g.dx
+        assert abs(lev.rho.sum() * g.dx**3 / expect - 1) < 2.5 / n**2, g.index
 
 
 @pytest.mark.parametrize("level", [0, 1])

@@ -1,6 +1,11 @@
 """Block time steps against one global step on the pressure-free collapse (test 4).
 
 The same rho_cen(t) within 1% at every comparison time up to rho_cen ~ 100 rho0.
+Both runs are second order in time and differ only in their steps; at 100 rho0 a 1%
+difference is a lag of 2.4e-4 t_ff (d ln rho / d(t / t_ff) = 42).  The 1% is an accuracy
+requirement, not derived (measured at N = 2000: at most 0.34%, at 0.9 t_ff; each run is
+1.2-1.3% below free fall at the end).  The exact-equality tests below are
+determinism checks.
 """
 
 import numpy as np

@@ -4,6 +4,13 @@ For a uniform sphere every shell obeys r = r0 cos^2 xi with
 t / t_ff = (2 / pi) (xi + sin xi cos xi), so the density stays uniform,
 rho(t) = rho0 / cos^6 xi.  The SPH estimate at the origin must follow it
 within 5% up to rho_cen = 100 rho0 (t = 0.954 t_ff).
+
+Error budget: by Newton's theorem and because kernel softening of a uniform interior is
+exact, the centre follows free fall; what remains is the lattice kernel-sum error at
+the origin (<= 1%, tests/test_sph_density.py) and the integration error, amplified near
+collapse by d ln rho / d(t / t_ff) = (3 pi / 2) sin(xi) / cos^3(xi) = 42 at 100 rho0.
+The 5% is an accuracy requirement with no closed form; measured at N = 3000:
+-0.18% at 0.3 t_ff growing to -1.74% at 0.955 t_ff (a lag of 4e-4 t_ff).
 """
 
 

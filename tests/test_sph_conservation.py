@@ -7,9 +7,12 @@ force error is ~3e-4 at theta = 0.6 and scales as theta^3 (``sph.gravity``).
 Bound used: the momentum change must stay below
 ``err_rms x t x sum_i m_i |a_i|``, i.e. a drift no larger than if every
 particle's force error pushed the same way at the RMS error; the same form
-bounds L_z with the lever arm R.  Mass is exact.  Measured (N = 2000,
-theta = 0.5): |dp| = 0.07 of the bound (|dp| / (t sum m|a|) = 1.2e-5),
-|dL_z| / L_z = 1.3e-6.
+bounds L_z with the lever arm R.  Mass is exact.  TREE_RMS_ERROR_AT_06 is the
+RMS error measured against direct summation (sph/gravity.py: 8.9e-4 on a uniform
+sphere, 2.2e-4 on an r^-2 sphere at theta = 0.6; bb93 lies between).  The L_z bound
+is 1.2e-4 L_z here; the second assertion, 1e-4 L_z, is that value rounded down.
+Measured (N = 2000, theta = 0.5): |dp| = 0.046 of the bound, |dL_z| / L_z = 5.1e-6
+(0.043 of its bound).
 """
 
 import numpy as np

@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cases.derived import cloud_mass, critical_density
+from cases.derived import cloud_mass, critical_density, rho0
 from cases.runfolder import RunWriter, read_run, validate_run
 from cases.spec import load_case
 from runner.loop import run_simulation
@@ -44,7 +44,11 @@ def test_snapshot_round_trip(spec, tmp_path):
     assert snap["Masses"].sum() == pytest.approx(cloud_mass(spec), rel=1e-12)
     r = np.linalg.norm(snap["Coordinates"], axis=1)
     assert r.max() == pytest.approx(spec.cloud.radius, rel=0.05)
-    assert np.all(snap["Density"] > 0.1 * 3.82e-18) and np.all(snap["Density"] < 1e-16)
+    # Upper bound: the m = 2 peak (1 + A) rho0 times the 2% kernel-sum error of a lattice
+    # (tests/test_sph_density.py); measured 1.081 rho0.  The lower one is loose: a particle
+    # on a free surface sees about half a kernel of gas (measured 0.38 rho0).
+    peak = (1.0 + spec.cloud.amplitude) * rho0(spec)
+    assert np.all(snap["Density"] > 0.1 * rho0(spec)) and np.all(snap["Density"] < 1.02 * peak)
     assert sorted(snap["ParticleIDs"]) == list(range(1, N + 1))
     rc = critical_density(cloud_mass(spec), N, spec.sph.n_neigh, spec.eos.cs)
     assert np.array_equal(snap["AboveRhoCrit"], snap["Density"] > rc)
@@ -73,10 +77,10 @@ def test_checkpoint_restore_reproduces_the_state(spec):
     b.restore_state(a.checkpoint_state())
     assert b.t == a.t and b.steps == a.steps
     da, db = a.diagnostics(), b.diagnostics()
-    for key in ("rho_max", "rho_cen", "mass", "e_kin", "l_z"):
-        assert db[key] == pytest.approx(da[key], rel=1e-9), key
-    assert db["e_grav"] == pytest.approx(da["e_grav"], rel=1e-6)
+    # the restored state holds the same numbers and the code is deterministic: exact
+    for key in ("rho_max", "rho_cen", "mass", "e_kin", "l_z", "e_grav"):
+        assert db[key] == da[key], key
     # both continue identically for a step
     a.step(0.03 * tff)
     b.step(0.03 * tff)
-    assert b.diagnostics()["rho_max"] == pytest.approx(a.diagnostics()["rho_max"], rel=1e-6)
+    assert b.diagnostics()["rho_max"] == a.diagnostics()["rho_max"]
