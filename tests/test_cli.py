@@ -29,20 +29,21 @@ def test_show_json_contract(capsys):
     for k in ("name", "t_ff", "t_ff_quoted", "alpha", "beta", "n_particles", "n_neigh",
               "rho_crit", "jeans_mass_initial"):
         assert k in d
-    assert d["name"] == "bb93" and abs(d["t_ff"] / 1.0774e12 - 1) < 0.005
+    # the bounds of tests/test_derived.py: the paper's constants, the quoted digits
+    assert d["name"] == "bb93" and abs(d["t_ff"] / 1.0774e12 - 1) < 1e-3
 
 
 def test_show_with_override_gives_paper_rho_crit(capsys):
     code, out, _ = run_cli(capsys, "show", "bb93", "--set", "sph.n_particles=10000", "--json")
     d = json.loads(out)
     assert d["n_particles"] == 10000
-    assert abs(d["rho_crit"] / 6.6e-16 - 1) < 0.05
+    assert abs(d["rho_crit"] / 6.6e-16 - 1) < 0.05 / 6.6
 
 
 def test_plan_json(capsys):
     code, out, _ = run_cli(capsys, "plan", "bb93", "--rho", "1e-13", "--json")
     d = json.loads(out)
-    assert code == 0 and d["grid_levels"] == 4 and 1.1e5 < d["n_particles"] < 1.4e5
+    assert code == 0 and d["grid_levels"] == 4 and 1.19e5 < d["n_particles"] < 1.24e5
     assert d["sph_memory_bytes"] > 0 and d["grid_memory_bytes"] > 0
 
 

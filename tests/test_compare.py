@@ -1,4 +1,10 @@
-"""The compare layer on synthetic run folders with known curves."""
+"""The compare layer on synthetic run folders with known curves.
+
+Bounds: the synthetic curves are piecewise exponentials (the kink on a sample) sampled
+every 0.01 t_ff, which log-linear interpolation reproduces exactly; crossing times,
+lags and values are checked to round-off of the interpolation (1e-6 absolute, 1e-9
+relative).
+"""
 
 import json
 

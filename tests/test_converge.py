@@ -1,4 +1,8 @@
-"""The convergence study: table, Jeans flags, skipping complete runs, the chart."""
+"""The convergence study: table, Jeans flags, skipping complete runs, the chart.
+
+Bounds: the synthetic series have known lags and CPU times, so those are checked to the
+interpolation's round-off (1e-6); t < 1.3 says an interrupted run stopped early.
+"""
 
 import json
 

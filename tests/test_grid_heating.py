@@ -1,5 +1,11 @@
 """Truelove heating: J_eff <= eta_p everywhere, the heated cells are the ones above the
-Jeans density of their level, and the Jeans guard reports where and when J > eta_p."""
+Jeans density of their level, and the Jeans guard reports where and when J > eta_p.
+
+Bounds: the heating formula and the time step are closed forms, checked to round-off
+(1e-12); the guard's position is within one cell of the blob's centre cell (the blob is
+3 cells wide).  The slow run's 0.5 < t < 1.3 t_ff only says the alarm comes during the
+collapse, not at the start.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,10 @@
-"""Nested-grid coupling: rest stays rest, linear fields prolong exactly, mirror = full domain."""
+"""Nested-grid coupling: rest stays rest, linear fields prolong exactly, mirror = full domain.
+
+Bounds: round-off (1e-12 to 1e-13: uniform rest, linear prolongation, mass with
+refluxing, measured 2e-16 in 60 steps).  The mirror run equals the full one to
+round-off at first; limiter switches amplify that to ~1e-10 in 30 steps (measured), and
+the bound 1e-8 leaves 100x for that growth.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,10 @@
 """``sphgrid reproduce bb97``: the run sets, the claims and the pipeline (on synthetic
 run folders, so no simulation runs here; the quick reproduction itself is the
-``reproduction``-marked test at the end)."""
+``reproduction``-marked test at the end).
+
+Bounds: the synthetic series are sampled every 0.01 t_ff, so a peak is located to half a
+sample (abs 0.006); snapshot times are multiples of the cadence to round-off (1e-6).
+"""
 
 import json
 from pathlib import Path

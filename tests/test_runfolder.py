@@ -1,4 +1,8 @@
-"""The run-folder contract: writer, reader, validator and the driver loop."""
+"""The run-folder contract: writer, reader, validator and the driver loop.
+
+Bounds: output times are exact up to round-off; the toy solver's stop at rho_stop falls
+on its first step past the crossing (0.336 t_ff), so within one step (0.01 t_ff).
+"""
 
 import json
 import tomllib

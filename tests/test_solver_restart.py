@@ -1,4 +1,10 @@
-"""Restart equivalence and real interruption of the real solvers."""
+"""Restart equivalence and real interruption of the real solvers.
+
+Bounds: output cadences and the guard ratio rho_max / rho_crit are exact up to round-off
+(1e-9, 1e-12).  The grid guard at t = 0: J at the m = 2 peak (1 + A) rho0 on the 32^3 base
+is 0.1122 (ratio 1.122 with eta_p = 0.1); the cell averages lower the peak by well under
+0.5%: atol 0.006.
+"""
 
 import json
 import os

@@ -1,4 +1,15 @@
-"""Tree gravity (sph.gravity) against direct summation and the analytic uniform sphere."""
+"""Tree gravity (sph.gravity) against direct summation and the analytic uniform sphere.
+
+Bounds.  Tree against direct sum (RMS 1e-3, p99 5e-3, potential 1e-3 at theta = 0.5) and
+an active subset against the full walk (RMS 1e-3, potential 3e-4): the tree's accuracy,
+measured (RMS 4.5e-4 uniform, 1.4e-4 r^-2, eps = h; subset 1.8e-4 and 9.4e-5; the error
+goes as theta^3, docs/sph_gravity.md), not derived.  Uniform sphere: kernel softening
+lifts the potential of a uniform medium by 4 pi G rho h^2 x 0.15 (the integral of
+q^2 (psi(q) - 1 / q) over the kernel is -3 / 20), i.e. by 0.9 h^2 / (3 R^2 - r^2) <= 1.7e-3
+relative here; with the tree's 1e-3 and the lattice's staircase surface, bound 1%
+(measured 3.1e-3).  Unit scaling: the far field is summed in float32, eps 6e-8 times
+the number of nodes, bound 1e-5 (1e-6 for the potential).  Direct sum: round-off.
+"""
 
 import numpy as np
 import pytest

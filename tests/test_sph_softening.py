@@ -1,4 +1,11 @@
-"""Softened pair force and potential (sph.softening) against their defining properties."""
+"""Softened pair force and potential (sph.softening) against their defining properties.
+
+Bounds: closed forms to round-off (1e-12 to 1e-14); central differences with step
+1e-6 eps (truncation ~1e-12, round-off eps / d ~ 1e-10, bound 1e-6); continuity over a
+relative step 2e-10 (slope x step ~ 1e-9, bound 1e-8); the enclosed mass by the
+trapezoid rule on 20001 points (relative error (dr / r)^2 / 2 = 2e-6 at the first check
+point r = 0.05 eps, bound 1e-5; the total 1e-6).
+"""
 
 import numpy as np
 import pytest

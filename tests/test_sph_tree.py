@@ -1,4 +1,11 @@
-"""Octree layout and node moments (sph.tree) against brute force."""
+"""Octree layout and node moments (sph.tree) against brute force.
+
+Bounds: node moments are sums of a few thousand terms, so round-off (1e-10 to 1e-12; the
+second moments 1e-8, being differences of large sums).  Refitted internal nodes: bmax
+never below the exact radius (it is a bound by construction); the factor 2 above it and
+the refit tree's force error within 2x a fresh tree's (+1e-4) are empirical (measured
+1.73x and 0.69x: the larger bmax opens more nodes).
+"""
 
 import numpy as np
 import pytest

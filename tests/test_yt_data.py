@@ -2,6 +2,11 @@
 
 Skipped only where the optional extra is absent (``pip install 'sphgrid[yt]'``;
 ``make setup`` installs it).
+
+Bounds: masses, sampled densities and yt's kernel interpolation are the same sums or
+values, so round-off (1e-9 to 1e-12).  The Phantom dump was written at 1.1 t_ff; its time
+goes through Phantom's units, whose G and M_sun (6.672041e-8, 1.9891e33) differ from
+ours by up to 1.2e-4 in the time unit: bound 1e-4 (measured 2.8e-6).
 """
 
 from pathlib import Path
