@@ -554,7 +554,8 @@ def test_bench_poisson_quick():
         assert key in out
     assert out["cells"] == 32**3
     assert out["iterations"] <= 10
-    assert out["reference_rel_difference"] < 1e-6
+    # both stop at rtol 1e-8: kappa(A) x 2e-8 < 1e-5, as for the peers below (measured 5.4e-9)
+    assert out["reference_rel_difference"] < 1e-5
 
 
 def test_bench_poisson_peers_at_the_same_tolerance():

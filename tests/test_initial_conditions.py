@@ -35,7 +35,10 @@ def test_particles_mass_m2_and_spin(lattice):
     lz = np.sum(p.mass * (p.pos[:, 0] * p.vel[:, 1] - p.pos[:, 1] * p.vel[:, 0]))
     i_omega = 0.4 * M_SUN * spec.cloud.radius**2 * spec.cloud.omega
     assert abs(lz / i_omega - 1) < 0.02
-    assert np.sqrt((p.pos**2).sum(1)).max() <= spec.cloud.radius * 1.001
+    # the n nearest lattice points fill radius R up to the lattice-point discrepancy of a
+    # sphere, ~sqrt(4 pi) n / (3 N) = 1.6e-3 in radius (n = R / spacing = 13.4): bound 3x
+    # that (measured 0.9994 / 1.0007 / 1.00035 R)
+    assert np.sqrt((p.pos**2).sum(1)).max() <= spec.cloud.radius * 1.005
 
 
 def test_bb79_large_amplitude():

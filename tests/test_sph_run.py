@@ -43,6 +43,8 @@ def test_snapshot_round_trip(spec, tmp_path):
     # cgs: the masses add up to the cloud mass, the radii to the cloud radius
     assert snap["Masses"].sum() == pytest.approx(cloud_mass(spec), rel=1e-12)
     r = np.linalg.norm(snap["Coordinates"], axis=1)
+    # lattice-point discrepancy of the sphere, ~sqrt(4 pi) n / (3 N) = 1% in radius at
+    # N = 600 (tests/test_initial_conditions.py): bound 5% (measured 2e-4)
     assert r.max() == pytest.approx(spec.cloud.radius, rel=0.05)
     # Upper bound: the m = 2 peak (1 + A) rho0 times the 2% kernel-sum error of a lattice
     # (tests/test_sph_density.py); measured 1.081 rho0.  The lower one is loose: a particle

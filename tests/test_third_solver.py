@@ -67,10 +67,10 @@ def toy_run(site, tmp_path_factory):
 def test_toy_runs_compares_and_converges_from_the_command_line(site, toy_run, tmp_path):
     folder, r = toy_run
     # the guard: rho_max = 1e-18 exp(t/t_ff) passes 1e-15 at t = ln(1000) t_ff = 6.9: never
-    # here; to 1.3 t_ff the ratio is exp(t / t_ff) / 1000
+    # here; to 1.3 t_ff the ratio is exp(t / t_ff) / 1000, exact up to round-off
     with xr.open_dataset(folder / "series.nc", engine="h5netcdf") as ds:
         np.testing.assert_allclose(ds["guard_ratio"].values,
-                                   np.exp(ds["t_tff"].values * 1.0) / 1000.0, rtol=1e-3)
+                                   np.exp(ds["t_tff"].values * 1.0) / 1000.0, rtol=1e-12)
         assert ds.attrs["guard"] == "rho_max / toy_limit"
     assert "resolution guard rho_max / toy_limit <= 1" in r.stdout
 
@@ -91,7 +91,8 @@ def test_toy_runs_compares_and_converges_from_the_command_line(site, toy_run, tm
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     long = [s for s in out["runs"] if s["t_reached"] > 5][0]
-    assert long["t_guard"] == pytest.approx(np.log(1000.0), abs=0.01)
+    # log-linear interpolation of an exponential is exact: round-off
+    assert long["t_guard"] == pytest.approx(np.log(1000.0), abs=1e-9)
     # the toy sphere (2.7e-18 g/cm^3 at 1.0 t_ff, radius 0.72 R) fills the central window
     # 5.4 times above a 5e-19 threshold (the contrast asks for 3): one fragment
     short = [s for s in out["runs"] if s["t_reached"] < 2][0]
