@@ -410,6 +410,9 @@ def test_multipole_boundary_against_hockney():
     Their difference is the discretisation error of the 7-point operator: ~4x
     smaller per doubling, largest at the centre; on the boundary cells it is
     below 1% of the maximum (there the multipole values enter) and falls ~4x too.
+    Bounds: second order (4x) with room for the pre-asymptotic range (0.3 = order 1.74);
+    measured worst 2.1e-2 -> 5.6e-3 (0.265), faces 1.1e-4 -> 3.3e-5 (0.29), i.e. 0.54%
+    of the maximum: the 1% is empirical.
     """
     worst, edges = [], []
     for n in (32, 64):
@@ -492,6 +495,7 @@ def test_padded_ghosts_follow_boundary_conditions():
                + pad[1:-1, :-2, 1:-1] + pad[1:-1, 1:-1, 2:] + pad[1:-1, 1:-1, :-2]
                - 6 * c) / g.dx**2
         source = 4 * np.pi * G * rho[lv]
+        # rtol 1e-12 residual plus the stencil's round-off, eps |phi| / (dx^2 |source|)
         assert np.max(np.abs(lap - source)) < 1e-8 * np.max(np.abs(source))
     solver.close()
 

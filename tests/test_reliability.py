@@ -1,5 +1,7 @@
 """Checkpoints, resume, interruption, numerical failures and storage faults, on the
-driver with a closed-form solver (the solvers' own restart tests live with them)."""
+driver with a closed-form solver (the solvers' own restart tests live with them).
+
+Bounds: output times are exact multiples of the cadence (rtol 1e-9, round-off)."""
 
 import json
 import os
