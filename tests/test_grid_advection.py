@@ -57,9 +57,17 @@ def advect(n: int) -> float:
 
 
 def test_blob_exact_solution_is_periodic():
+    """The folded 3 x 3 images equal a direct sum over 7 x 7 unfolded images (the images
+    the fold leaves out are >= 1.5 away: exp(-1.5^2 / (2 sigma^2)) ~ 1e-76), and t = 2 is
+    one x and one y period."""
     x = np.linspace(0, 1, 9)[:, None]
     y = np.linspace(0, 1, 9)[None, :]
-    assert np.allclose(blob(x, y, 2.0), blob(x, y, 0.0))  # one x period, one y period
+    for t in (0.0, 0.3, 2.0):
+        direct = 1.0 + sum(np.exp(-((x - VEL[0] * t - 0.5 + sx) ** 2
+                                    + (y - VEL[1] * t - 0.5 + sy) ** 2) / (2 * SIGMA**2))
+                           for sx in range(-2, 5) for sy in range(-2, 5))
+        np.testing.assert_allclose(blob(x, y, t), direct, rtol=1e-12)
+    assert np.allclose(blob(x, y, 2.0), blob(x, y, 0.0))
 
 
 def test_blob_advection_converges():
