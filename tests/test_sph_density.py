@@ -1,8 +1,8 @@
 """h-rho iteration: uniform lattice, r^-2 sphere, h_min.
 
 Bounds: the Newton iteration stops at |dh| < 1e-6 h (sph.density.H_TOLERANCE), so the
-h-rho relation holds to 3 x 1e-6 in rho, bound 1e-4 on h; two converged solutions (octree
-and k-d tree) differ by at most the tolerance, bound 1e-5; kernel sums and the Omega
+h-rho relation holds to ~1e-6 in h, bound 1e-4; two converged solutions (octree and k-d
+tree) differ by ~2e-6 in h and 3x that in rho, bound 1e-5; kernel sums and the Omega
 identity are round-off and a central difference with step 1e-5 h (1e-6 / 1e-10).  The
 lattice bounds (rho within 1%, Omega - 1 within 1-2%) are the kernel sum of a perfect
 lattice at h_fact = 1.1435, a property of the lattice and the kernel, not of the code
