@@ -4,6 +4,12 @@ A Gaussian blob rho = 1 + exp(-r^2 / (2 sigma^2)), sigma = 0.08, moves with the 
 velocity (1, 0.5, 0) through a periodic unit box (N x N x 4 cells) for t = 1; pressure is
 negligible (c_s^2 = 1e-12).  Measured L1 errors for N = 24, 48, 96: 1.10e-2, 3.02e-3, 8.5e-4
 (ratios 3.65 and 3.54 per doubling).
+
+Bounds: a second-order scheme gains 4x per doubling; the van Leer limiter is first order
+at the blob's extremum, on a region that shrinks with dx, which lowers the observed
+order: ratio >= 3 (order 1.58).  The 96-cell bound 1.5e-3 is an accuracy requirement,
+3.7% of the blob's own L1 norm 2 pi sigma^2 = 0.040 (measured 8.5e-4, 2.1%).  Mass:
+round-off (1e-12).
 """
 
 from __future__ import annotations
@@ -51,9 +57,17 @@ def advect(n: int) -> float:
 
 
 def test_blob_exact_solution_is_periodic():
+    """The folded 3 x 3 images equal a direct sum over 7 x 7 unfolded images (the images
+    the fold leaves out are >= 1.5 away: exp(-1.5^2 / (2 sigma^2)) ~ 1e-76), and t = 2 is
+    one x and one y period."""
     x = np.linspace(0, 1, 9)[:, None]
     y = np.linspace(0, 1, 9)[None, :]
-    assert np.allclose(blob(x, y, 2.0), blob(x, y, 0.0))  # one x period, one y period
+    for t in (0.0, 0.3, 2.0):
+        direct = 1.0 + sum(np.exp(-((x - VEL[0] * t - 0.5 + sx) ** 2
+                                    + (y - VEL[1] * t - 0.5 + sy) ** 2) / (2 * SIGMA**2))
+                           for sx in range(-2, 5) for sy in range(-2, 5))
+        np.testing.assert_allclose(blob(x, y, t), direct, rtol=1e-12)
+    assert np.allclose(blob(x, y, 2.0), blob(x, y, 0.0))
 
 
 def test_blob_advection_converges():
