@@ -52,8 +52,9 @@ RUN = {
                  "sphgrid import athena++ {name}.out2.*.athdf --case {case} --out RUN_DIR"),
     "swift": ("swift --hydro --self-gravity --threads=2 {name}.yml   (build: docs/peers.md)",
               "sphgrid import swift {name}_????.hdf5 --case {case} --out RUN_DIR"),
-    "gadget-hdf5": ("complete {name}.param for your GADGET/GIZMO build (docs/peers.md)",
-                    "sphgrid import gadget-hdf5 snapshot_*.hdf5 --case {case} --out RUN_DIR"),
+    "gadget-hdf5": ("mpirun -np 2 Gadget4 {name}.param   (GADGET-4 build: docs/peers.md)",
+                    "sphgrid import gadget-hdf5 output/snapshot_*.hdf5 --case {case} "
+                    "--out RUN_DIR"),
 }
 
 

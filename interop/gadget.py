@@ -157,7 +157,7 @@ class _ParticleHDF5(Backend):
         if "Code" in f and "Code Version" in f["Code"].attrs:  # SWIFT
             prov["version"] = _text(f["Code"].attrs["Code Version"])
         params = {}
-        for grp in ("Code", "HydroScheme", "GravityScheme", "Parameters"):
+        for grp in ("Code", "HydroScheme", "GravityScheme", "Parameters", "Config"):
             if grp in f:
                 params[grp] = {k: _text(v) for k, v in f[grp].attrs.items()}
         if params:
@@ -238,9 +238,11 @@ def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str
     Units: cgs (``UnitLength_in_cm = 1`` ...); the cloud at the centre of a box of
     side ``grid.box`` R, coordinates in [0, BoxSize] (SWIFT requires it).  The
     smoothing length in each code's convention (above) from sphgrid's uniform-
-    density h; the internal energy u = 3/2 c_s^2 (isothermal: the codes' EOS
-    sets the pressure from it, gamma = 5/3 and u chosen for c_s are equivalent
-    only at t = 0; an isothermal build is needed, see docs/peers.md).
+    density h; the internal energy as each code's isothermal build reads it:
+    u = 3/2 c_s^2 for SWIFT (``isothermal-gas``, gamma = 5/3), u = c_s^2 for
+    GADGET-4 (``ISOTHERM_EQS``: gamma = 1, P = u rho).  The parameter file is
+    SWIFT's YAML, or a complete GADGET-4 parameter file
+    (:mod:`interop.gadget4_param`) with the empty output list it names.
     """
     from sph.density import h_factor
 
@@ -288,58 +290,56 @@ def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str
         # write SmoothingLengths / InternalEnergies)
         g.create_dataset("SmoothingLength", data=support / SWIFT_KERNEL_GAMMA[
             "Cubic spline (M4)"] if swift else support)
-        g.create_dataset("InternalEnergy", data=np.full(n, 1.5 * spec.eos.cs**2))
+        # SWIFT's isothermal EoS takes u = c_s^2 / (gamma (gamma - 1)) = 3/2 c_s^2;
+        # GADGET-4's ISOTHERM_EQS has P = u rho (gamma = 1), so u = c_s^2
+        u = 1.5 * spec.eos.cs**2 if swift else spec.eos.cs**2
+        g.create_dataset("InternalEnergy", data=np.full(n, u))
     frag = out / (f"{name}.yml" if swift else f"{name}.param")
-    frag.write_text(_parameters(spec, t_end_tff, name, swift, h.mean()))
+    if swift:
+        frag.write_text(_swift_parameters(spec, t_end_tff, name, h.mean()))
+    else:
+        from .gadget4_param import gadget4_parameters
+
+        frag.write_text(gadget4_parameters(spec, t_end_tff, name, box, float(h.mean())))
+        (out / "empty.txt").write_text("")
     return [path, frag]
 
 
-def _parameters(spec: CaseSpec, t_end_tff: float, name: str, swift: bool,
-                h_mean: float) -> str:
-    """The parameter-file fragment matching the case (cgs units)."""
+def _swift_parameters(spec: CaseSpec, t_end_tff: float, name: str, h_mean: float) -> str:
+    """SWIFT's parameter file matching the case."""
     t_end = t_end_tff * spec.time.t_ff_quoted
     dt_snap = spec.output.snapshot_every * spec.time.t_ff_quoted
-    if swift:
-        from cases.derived import cloud_mass
+    from cases.derived import cloud_mass
 
-        # internal units: the cloud mass and radius, and c_s (values of order one in
-        # SWIFT's single-precision particle fields); the ICs are cgs and SWIFT converts
-        ul, um, uv = spec.cloud.radius, cloud_mass(spec), spec.eos.cs
-        ut = ul / uv
-        eta = 2.0 * 0.5 * (3 * spec.sph.n_neigh / (4 * math.pi)) ** (1 / 3) / SWIFT_KERNEL_GAMMA[
-            "Cubic spline (M4)"]
-        soft = spec.sph.h_min if spec.sph.h_min > 0 else h_mean
-        return "\n".join([
-            f"# SWIFT parameter file for sphgrid case {spec.name}; run with",
-            f"#   swift --hydro --self-gravity --threads=2 {name}.yml",
-            "# (a build configured --with-hydro=minimal --with-equation-of-state=isothermal-gas",
-            "#  --with-kernel=cubic-spline)",
-            "InternalUnitSystem:", f"  UnitMass_in_cgs:     {um!r}",
-            f"  UnitLength_in_cgs:   {ul!r}", f"  UnitVelocity_in_cgs: {uv!r}",
-            "  UnitCurrent_in_cgs:  1", "  UnitTemp_in_cgs:     1",
-            "TimeIntegration:", "  time_begin:  0.",
-            f"  time_end:    {t_end / ut!r}   # {t_end_tff} t_ff",
-            "  dt_min:      1e-12", f"  dt_max:      {dt_snap / ut!r}",
-            "Snapshots:", f"  basename:    {name}", "  time_first:  0.",
-            f"  delta_time:  {dt_snap / ut!r}   # {spec.output.snapshot_every} t_ff",
-            "Statistics:", f"  delta_time:  {dt_snap / ut!r}",
-            "Scheduler:", "  max_top_level_cells: 8",
-            "SPH:", f"  resolution_eta:  {eta!r}   # SWIFT's h = eta (m/rho)^(1/3) = 2 h / gamma_K:"
-            f" {spec.sph.n_neigh} neighbours within the support",
-            f"  CFL_condition:   {spec.sph.courant!r}", "  h_max:           1.0",
-            "EoS:", "  isothermal_internal_energy: 1.5   # 3/2 c_s^2 in internal units",
-            "Gravity:", "  eta:          0.025", "  MAC:          geometric",
-            f"  theta_cr:     {spec.sph.theta!r}",
-            f"  max_physical_DM_softening:     {soft / ul!r}",
-            f"  max_physical_baryon_softening: {soft / ul!r}   # fixed: {soft:.3g} cm "
-            "(SWIFT has no adaptive gas softening)",
-            "InitialConditions:", f"  file_name:  {name}_ic.hdf5", "  periodic:   0", ""])
+    # internal units: the cloud mass and radius, and c_s (values of order one in
+    # SWIFT's single-precision particle fields); the ICs are cgs and SWIFT converts
+    ul, um, uv = spec.cloud.radius, cloud_mass(spec), spec.eos.cs
+    ut = ul / uv
+    eta = 2.0 * 0.5 * (3 * spec.sph.n_neigh / (4 * math.pi)) ** (1 / 3) / SWIFT_KERNEL_GAMMA[
+        "Cubic spline (M4)"]
+    soft = spec.sph.h_min if spec.sph.h_min > 0 else h_mean
     return "\n".join([
-        f"% GADGET parameter fragment for sphgrid case {spec.name} (cgs)",
-        f"InitCondFile {name}_ic", "ICFormat 3", "SnapFormat 3",
-        "UnitLength_in_cm 1.0", "UnitMass_in_g 1.0", "UnitVelocity_in_cm_per_s 1.0",
-        "GravityConstantInternal 0", "ComovingIntegrationOn 0", "PeriodicBoundariesOn 0",
-        "TimeBegin 0.0", f"TimeMax {t_end!r}", f"TimeBetSnapshot {dt_snap!r}",
-        f"DesNumNgb {spec.sph.n_neigh}", f"ErrTolTheta {spec.sph.theta!r}",
-        f"MinGasTemp 0  % isothermal: u = {1.5 * spec.eos.cs**2!r} erg/g with gamma = 1 build",
-        f"SofteningGas {h_mean!r}", ""])
+        f"# SWIFT parameter file for sphgrid case {spec.name}; run with",
+        f"#   swift --hydro --self-gravity --threads=2 {name}.yml",
+        "# (a build configured --with-hydro=minimal --with-equation-of-state=isothermal-gas",
+        "#  --with-kernel=cubic-spline)",
+        "InternalUnitSystem:", f"  UnitMass_in_cgs:     {um!r}",
+        f"  UnitLength_in_cgs:   {ul!r}", f"  UnitVelocity_in_cgs: {uv!r}",
+        "  UnitCurrent_in_cgs:  1", "  UnitTemp_in_cgs:     1",
+        "TimeIntegration:", "  time_begin:  0.",
+        f"  time_end:    {t_end / ut!r}   # {t_end_tff} t_ff",
+        "  dt_min:      1e-12", f"  dt_max:      {dt_snap / ut!r}",
+        "Snapshots:", f"  basename:    {name}", "  time_first:  0.",
+        f"  delta_time:  {dt_snap / ut!r}   # {spec.output.snapshot_every} t_ff",
+        "Statistics:", f"  delta_time:  {dt_snap / ut!r}",
+        "Scheduler:", "  max_top_level_cells: 8",
+        "SPH:", f"  resolution_eta:  {eta!r}   # SWIFT's h = eta (m/rho)^(1/3) = 2 h / gamma_K:"
+        f" {spec.sph.n_neigh} neighbours within the support",
+        f"  CFL_condition:   {spec.sph.courant!r}", "  h_max:           1.0",
+        "EoS:", "  isothermal_internal_energy: 1.5   # 3/2 c_s^2 in internal units",
+        "Gravity:", "  eta:          0.025", "  MAC:          geometric",
+        f"  theta_cr:     {spec.sph.theta!r}",
+        f"  max_physical_DM_softening:     {soft / ul!r}",
+        f"  max_physical_baryon_softening: {soft / ul!r}   # fixed: {soft:.3g} cm "
+        "(SWIFT has no adaptive gas softening)",
+        "InitialConditions:", f"  file_name:  {name}_ic.hdf5", "  periodic:   0", ""])
