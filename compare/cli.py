@@ -209,7 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="end time in t_ff (default time.t_end)")
 
     s = sub.add_parser("import", help="a peer code's snapshots as a run folder")
-    s.add_argument("format", metavar="FORMAT", help="phantom | athena++ | gadget-hdf5 | swift")
+    s.add_argument("format", metavar="FORMAT",
+                   help="phantom | athena++ | gadget-hdf5 | swift | yt (anything yt opens)")
     s.add_argument("paths", metavar="PATH", nargs="+", type=Path, help="the peer's snapshots")
     s.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a case key of the case the peer ran")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import athena, gadget, phantom  # noqa: F401  (each registers its backends)
+from . import athena, gadget, phantom, yt_import  # noqa: F401  (each registers its backends)
 from .backends import _REGISTRY, Backend
 from .errors import PeerFileError
 

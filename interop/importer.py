@@ -51,9 +51,23 @@ def _resolution(snap: ParticleSnapshot | MeshSnapshot, code: str) -> str:
     return f"{code.lower()} {snap.provenance.get('mesh', '')}".strip()
 
 
-def _measurers(kind: str):
+def _code(backend, snap) -> str:
+    """The peer code's name: the backend's, or (yt, a backend of many codes) the file's."""
+    return str(backend.code or snap.provenance.get("code", ""))
+
+
+def _kind(backend, snap) -> str:
+    """'sph' or 'grid': the backend's kind, or (a backend of both, yt) the snapshot's."""
+    if backend.kind:
+        return backend.kind
+    return "sph" if isinstance(snap, ParticleSnapshot) else "grid"
+
+
+def _measurers(kind: str, snap=None):
     if kind == "sph":
         from . import measure_particles as m
+    elif snap is not None and not isinstance(snap, MeshSnapshot):
+        from . import measure_cells as m
     else:
         from . import measure_mesh as m
     return m
@@ -99,12 +113,13 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     if len(set(times)) != len(times):
         raise PeerFileError(f"two of the {fmt} files hold the same time; give each once")
     spec = _spec_for(spec, snaps[0])
-    m = _measurers(backend.kind)
+    kind = _kind(backend, snaps[0])
+    m = _measurers(kind, snaps[0])
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.import-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        writer = _write(backend, spec, snaps, tmp, m, command, log, t0, t_read)
+        writer = _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -115,12 +130,13 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     return out
 
 
-def _write(backend, spec, snaps, tmp, m, command, log, t0, t_read):
+def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
     first = snaps[0]
-    attrs = {"peer_code": backend.code, "peer_format": backend.name}
-    writer = RunWriter(tmp, spec, backend.kind, _resolution(first, backend.code),
+    code = _code(backend, first)
+    attrs = {"peer_code": code, "peer_format": backend.name}
+    writer = RunWriter(tmp, spec, kind, _resolution(first, code),
                        attrs=attrs, command=command)
-    writer.log(f"import of {len(snaps)} {backend.name} snapshots ({backend.code}), "
+    writer.log(f"import of {len(snaps)} {backend.name} snapshots ({code}), "
                f"read in {t_read:.2f} s")
     for i, snap in enumerate(snaps):
         ts = time.perf_counter()
@@ -132,8 +148,8 @@ def _write(backend, spec, snaps, tmp, m, command, log, t0, t_read):
         if i == 0:
             writer.attrs.update(m.series_attrs(state))
         writer.append(row, flush=False)
-        snap_attrs = {"case": spec.name, "solver": backend.kind,
-                      "resolution": writer.resolution, "peer_code": backend.code,
+        snap_attrs = {"case": spec.name, "solver": kind,
+                      "resolution": writer.resolution, "peer_code": code,
                       "peer_file": str(snap.provenance.get("file", ""))}
         m.write(state, writer.snapshot_path(i), snap_attrs)
         msg = (f"{Path(snap.provenance.get('file', '?')).name}: t = {row['t_tff']:.4f} t_ff, "

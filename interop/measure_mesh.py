@@ -170,13 +170,19 @@ def _faces(v: np.ndarray, axis: int) -> np.ndarray:
 
 def write(state: MeshState, path: str | Path, attrs: dict[str, Any]) -> None:
     """sphgrid's grid snapshot (one box per level) of the measured mesh (atomic rename)."""
+    write_boxes(level_boxes(state.snap.blocks), state.snap.t, path, attrs)
+
+
+def write_boxes(boxes: list[dict[str, Any]], t: float, path: str | Path,
+                attrs: dict[str, Any]) -> None:
+    """sphgrid's grid snapshot of level boxes (as :func:`level_boxes` gives them) at time
+    ``t`` [s], written to a temporary name and renamed."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    boxes = level_boxes(state.snap.blocks)
     with h5py.File(tmp, "w") as f:
         for k, v in attrs.items():
             f.attrs[k] = v
-        f.attrs["t"] = state.snap.t
+        f.attrs["t"] = t
         f.attrs["levels"] = len(boxes)
         for k, box in enumerate(boxes):
             g = f.create_group(f"level_{k:02d}")
