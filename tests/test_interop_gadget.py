@@ -2,9 +2,9 @@
 
 SWIFT output is real (tests/data/peers/swift: bb93 at N = 5000, 1.0 and 1.1 t_ff,
 SWIFT 2026.04 commit 8a8f0d7 run from ``sphgrid export bb93 --format swift``, recipe
-in docs/peers.md).  No GADGET build was attempted (GADGET-4 needs MPI): the
-GADGET layout is tested on files written to its documented layout by
-``sphgrid export`` and on sphgrid's own SPH snapshot (the GADGET/SWIFT layout).
+in docs/peers.md).  Here the GADGET layout is tested on files written to its
+documented layout by ``sphgrid export`` and on sphgrid's own SPH snapshot (the
+GADGET/SWIFT layout); real GADGET-4 output is tested in test_interop_gadget4.py.
 """
 
 from pathlib import Path
