@@ -123,3 +123,27 @@ def test_sphgrid_density_against_gadget4_within_its_neighbour_tolerance(imported
     second = delta**2 + 3 * H_TOLERANCE
     assert np.max(np.abs(actual - predicted)) < second
     assert np.max(np.abs(actual)) < np.max(np.abs(1 - 1 / omega)) * delta + second
+
+
+def test_exported_parameter_file_is_the_one_gadget4_ran(tmp_path):
+    """The export's bb93.param names exactly the tags GADGET-4 asks for with this
+    build (GADGET-4 stops on a missing or unknown tag, and stores every value it used
+    in the snapshots' Parameters group), with the values it ran with."""
+    from interop.export import export_case
+
+    spec = load_case("bb93", ["sph.n_particles=10000"])
+    files = export_case(spec, "gadget-hdf5", tmp_path, until=1.1)
+    param = next(f for f in files if f.suffix == ".param")
+    tags = {}
+    for line in param.read_text().splitlines():
+        parts = line.split()
+        if parts and not parts[0].startswith("%"):
+            tags[parts[0]] = parts[1]
+    with h5py.File(SNAPS[0]) as f:
+        used = {k: v for k, v in f["Parameters"].attrs.items()}
+    assert set(tags) == set(used)
+    for k, v in used.items():
+        if isinstance(v, bytes | np.bytes_):
+            assert v.decode().rstrip("/") == tags[k]
+        else:
+            assert float(tags[k]) == pytest.approx(float(v), rel=1e-12), k
