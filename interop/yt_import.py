@@ -172,22 +172,13 @@ class YtBackend(Backend):
         path = Path(path)
         ds = load(path)
         try:
-            ptype = _sph_type(ds) if not _is_mesh(ds) else None
+            ptype = _sph_type(ds)
             return _particles(path, ds, ptype) if ptype else _cells(path, ds)
         except PeerFileError:
             raise
         except Exception as exc:  # a field the frontend lacks, units it cannot convert
             raise PeerFileError(f"{path}: yt opened it as {type(ds).__name__} but "
                                 f"{type(exc).__name__}: {exc}") from None
-
-
-def _is_mesh(ds) -> bool:
-    """True for datasets with gas cells (grids or octs) rather than SPH particles."""
-    from yt.geometry.grid_geometry_handler import GridIndex
-    from yt.geometry.oct_geometry_handler import OctreeIndex
-
-    return isinstance(ds.index, (GridIndex, OctreeIndex)) and ("gas", "density") in (
-        ds.derived_field_list) and _sph_type(ds) is None
 
 
 register(YtBackend())
