@@ -88,6 +88,8 @@ def load(path: Path):
 
 
 def _sph_type(ds) -> str | None:
+    """The dataset's first SPH particle type, None for a mesh dataset."""
+    _ = ds.index  # the particle types are known once yt has built the index
     types = list(getattr(ds, "_sph_ptypes", ()) or ())
     types += [t for t in ("gas", "PartType0") if t in ds.particle_types]
     for t in types:
