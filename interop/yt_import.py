@@ -83,8 +83,9 @@ def load(path: Path):
     except PeerFileError:
         raise
     except Exception as exc:  # yt raises its own types (YTUnidentifiedDataType, ...)
+        first = (str(exc).strip().splitlines() or [""])[0]  # yt's messages run on
         raise PeerFileError(f"{path}: expected a file yt can open, found "
-                            f"{type(exc).__name__}: {exc}") from None
+                            f"{type(exc).__name__}: {first}") from None
 
 
 def _sph_type(ds) -> str | None:
@@ -179,8 +180,9 @@ class YtBackend(Backend):
         except PeerFileError:
             raise
         except Exception as exc:  # a field the frontend lacks, units it cannot convert
+            first = (str(exc).strip().splitlines() or [""])[0]
             raise PeerFileError(f"{path}: yt opened it as {type(ds).__name__} but "
-                                f"{type(exc).__name__}: {exc}") from None
+                                f"{type(exc).__name__}: {first}") from None
 
 
 register(YtBackend())

@@ -118,8 +118,9 @@ def test_swift_through_yt_equals_the_swift_importer_or_is_refused_cleanly(tmp_pa
 def test_a_file_yt_cannot_open_is_a_user_error(tmp_path):
     bad = tmp_path / "notes.txt"
     bad.write_text("not a simulation output\n")
-    with pytest.raises(PeerFileError, match="notes.txt: expected a file yt can open"):
+    with pytest.raises(PeerFileError, match="notes.txt: expected a file yt can open") as exc:
         import_run("yt", [bad], load_case("bb93", []), tmp_path / "run", log=None)
+    assert "\n" not in str(exc.value)  # one line on the command line
     assert not (tmp_path / "run").exists()
 
 
