@@ -1,8 +1,12 @@
 """SPH initial conditions: equal-mass particles on a lattice cut to a sphere.
 
-The m=2 perturbation rho = rho0 [1 + A cos(2 phi)] is applied by moving each
-particle in azimuth so that the cumulative mass in phi follows the perturbed
-profile (masses stay equal), and the cloud rotates rigidly about z.
+``sph.particles`` picks the unperturbed positions: ``lattice`` (the default:
+``sph.lattice`` cut to the sphere), ``glass`` (a relaxed periodic glass,
+``cases.ic_glass``, cut to the sphere the same way) or ``random`` (uniform in the
+sphere, seed ``RANDOM_SEED``).  The m=2 perturbation rho = rho0 [1 + A cos(2 phi)]
+is applied to any of them by moving each particle in azimuth so that the
+cumulative mass in phi follows the perturbed profile (masses stay equal), and the
+cloud rotates rigidly about z.
 """
 
 from __future__ import annotations
@@ -13,7 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .derived import cloud_mass
+from .ic_glass import glass_cube
 from .spec import CaseSpec
+
+#: Seed of ``sph.particles = "random"``.
+RANDOM_SEED = 1997
+#: Side of the glass cube cut to the sphere, in cloud diameters.
+GLASS_BOX = 1.05
 
 
 @dataclass(frozen=True)
@@ -80,15 +90,37 @@ def perturbed_azimuth(phi0: np.ndarray, amplitude: float) -> np.ndarray:
     return phi
 
 
+def random_sphere(n: int, radius: float, seed: int = RANDOM_SEED) -> np.ndarray:
+    """``n`` points uniformly distributed in a sphere of ``radius`` [cm], (n, 3)."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return d * (radius * rng.random(n) ** (1.0 / 3.0))[:, None]
+
+
+def glass_points(n: int, n_neigh: int, radius: float) -> np.ndarray:
+    """A glass cube of side ``GLASS_BOX * 2 radius`` centred on the origin holding ``n``
+    particles per sphere volume, (M, 3) [cm] (``cases.ic_glass``)."""
+    side = GLASS_BOX * 2.0 * radius
+    m = int(math.ceil(n * side**3 / (4.0 / 3.0 * math.pi * radius**3)))
+    return (glass_cube(m, n_neigh) - 0.5) * side
+
+
 def make_particles(spec: CaseSpec) -> Particles:
     """Equal-mass particles for the spec's cloud: exactly ``sph.n_particles`` of them."""
     n = spec.sph.n_particles
     r_cloud = spec.cloud.radius
-    spacing = (4.0 / 3.0 * math.pi * r_cloud**3 / n) ** (1.0 / 3.0)
-    pts = lattice(spec.sph.lattice, spacing, 1.2 * r_cloud)
-    r = np.sqrt(np.sum(pts**2, axis=1))
-    order = np.argsort(r, kind="stable")
-    pos = pts[order[:n]].copy()
+    if spec.sph.particles == "random":
+        pos = random_sphere(n, r_cloud)
+    else:
+        if spec.sph.particles == "glass":
+            pts = glass_points(n, spec.sph.n_neigh, r_cloud)
+        else:
+            spacing = (4.0 / 3.0 * math.pi * r_cloud**3 / n) ** (1.0 / 3.0)
+            pts = lattice(spec.sph.lattice, spacing, 1.2 * r_cloud)
+        r = np.sqrt(np.sum(pts**2, axis=1))
+        order = np.argsort(r, kind="stable")
+        pos = pts[order[:n]].copy()
     if spec.cloud.amplitude > 0:
         rc = np.hypot(pos[:, 0], pos[:, 1])
         phi0 = np.arctan2(pos[:, 1], pos[:, 0])

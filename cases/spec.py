@@ -95,6 +95,19 @@ class Sph:
     theta: float = _f(0.5, "", "tree opening angle", min=0.0, min_open=True, max=1.5)
     av_alpha: float = _f(1.0, "", "artificial viscosity alpha", min=0.0)
     av_beta: float = _f(2.0, "", "artificial viscosity beta", min=0.0)
+    viscosity: str = _f("standard", "", "artificial viscosity form: standard (Monaghan & Gingold "
+                        "1983) | signal_velocity (Monaghan 1997, as Phantom; docs/sph.md)",
+                        kind=str, choices=("standard", "signal_velocity"))
+    av_switch: str = _f("none", "", "time-dependent alpha: none (sph.av_alpha) | morris_monaghan "
+                        "| cullen_dehnen (docs/sph.md)", kind=str,
+                        choices=("none", "morris_monaghan", "cullen_dehnen"))
+    av_alpha_min: float = _f(0.0, "", "with a switch: the alpha it decays to", min=0.0, max=10.0)
+    av_alpha_max: float = _f(1.0, "", "with a switch: the largest alpha", min=0.0, max=10.0)
+    av_decay: float = _f(0.1, "", "with a switch: decay constant sigma, alpha relaxes over "
+                         "tau = h / (sigma c_s)", min=0.0, min_open=True, max=10.0)
+    particles: str = _f("lattice", "", "initial particle positions: lattice (sph.lattice) | glass "
+                        "(relaxed, cached) | random (docs/sph.md)", kind=str,
+                        choices=("lattice", "glass", "random"))
     max_bins: int = _f(20, "", "number of power-of-two time-step bins", kind=int, min=1,
                        max=40)
 
@@ -288,6 +301,10 @@ def _check_consistency(spec: CaseSpec) -> None:
         raise SpecError(
             f"grid.box = {spec.grid.box}: the box (in cloud radii) must exceed the cloud "
             "diameter, 2")
+    if s.av_switch != "none" and s.av_alpha_min > s.av_alpha_max:
+        raise SpecError(
+            f"sph.av_alpha_min = {s.av_alpha_min}: must be <= sph.av_alpha_max = "
+            f"{s.av_alpha_max} (the switch keeps alpha between them)")
     if s.softening == "plummer" and s.epsilon == "h":
         raise SpecError('sph.softening = "plummer" needs a fixed sph.epsilon in cm, not "h"')
     g = spec.grid

@@ -42,20 +42,14 @@ from cases.units import CodeUnits
 from . import diagnostics as diag
 from . import snapshot
 from .density import SEARCH_FACTOR, compute_density, h_factor
-from .forces import (
-    TABLE_COLUMNS,
-    Neighbours,
-    Viscosity,
-    eos_arrays,
-    hydro_accelerations,
-    hydro_table,
-)
+from .forces import TABLE_COLUMNS, Viscosity, eos_arrays, hydro_table
 from .gravity import tree_gravity
 from .integrator import BlockState, BlockStepper
 from .neighbours import gather_neighbours, symmetric_neighbours
 from .softening import FORM_KERNEL_H, form_code
 from .timestep import requested_dt
 from .tree import Tree, build_tree, refit_tree
+from .viscosity import ArtificialViscosity
 
 #: Active particles below which a substep runs on one thread.
 PARALLEL_MIN_ACTIVE = 500
@@ -158,6 +152,7 @@ class SphSolver(Solver):
         self.theta = s.theta
         self.viscosity = Viscosity(alpha=float(s.av_alpha), beta=float(s.av_beta),
                                    courant=float(s.courant))
+        self.av = ArtificialViscosity(spec)
         self.force_factor = s.force_factor
         self.dt_max = dt_max_tff * spec.time.t_ff_quoted / u.time
         self.rho_crit = critical_density(cloud_mass(spec), n, s.n_neigh, spec.eos.cs)
@@ -175,6 +170,9 @@ class SphSolver(Solver):
         self.dt_courant = np.zeros(n)
         self.dt_req = np.zeros(n)
         self.ids = np.arange(n, dtype=np.int64)
+        # per-particle viscosity alpha and the time of its last update (sph.viscosity)
+        self.alpha = self.av.initial_alpha(n)
+        self.alpha_t = np.zeros(n)
         # what the force pair loop reads of each particle (derived; sph.forces.hydro_table)
         self.table = np.zeros((n, TABLE_COLUMNS))
         self.timing = {"tree_seconds": 0.0, "neighbours_seconds": 0.0, "density_seconds": 0.0,
@@ -247,8 +245,7 @@ class SphSolver(Solver):
         nbrs = self._symmetric(tree, active, self.h) if grown.any() else cand
         t3b = time.perf_counter()
         self._refresh_table(active)
-        hydro_accelerations(pos, vp, self.table, active, Neighbours(*nbrs), self.viscosity,
-                            self.acc_hydro, self.dt_courant)
+        self.av.accelerations(self, pos, vp, active, nbrs)
         t4 = time.perf_counter()
         tree_gravity(tree, pos, self.mass, self.h, active, G=1.0, theta=self.theta,
                      form=self.form, eps_fixed=self.eps_fixed, out=(self.acc_grav, self.pot))
@@ -268,6 +265,7 @@ class SphSolver(Solver):
         """Recompute the force loop's per-particle table (``sph.forces.hydro_table``)."""
         hydro_table(np.ascontiguousarray(rows, dtype=np.int64), self.mass, self.h, self.rho,
                     self.omega, self.zeta, self.press, self.cs, 1.0, self.table)
+        self.av.fill_table(rows, self.rho, self.omega, self.alpha, self.table)
 
     # --------------------------------------------------------------- protocol
     @property
@@ -301,8 +299,7 @@ class SphSolver(Solver):
         order = build_tree(self.state.pos, self.mass, self.h).order
         inv = np.empty_like(order)
         inv[order] = np.arange(order.size, dtype=np.int64)
-        for name in ("mass", "h", "rho", "omega", "zeta", "press", "cs", "pot", "acc_grav",
-                     "acc_hydro", "dt_courant", "dt_req", "ids"):
+        for name in self.SOLVER_FIELDS:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
         st = self.state
         for name in ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end"):
@@ -386,7 +383,7 @@ class SphSolver(Solver):
             snapshot.write_snapshot(self, path, attrs)
 
     SOLVER_FIELDS = ("mass", "h", "rho", "omega", "zeta", "press", "cs", "pot", "acc_grav",
-                     "acc_hydro", "dt_courant", "dt_req", "ids")
+                     "acc_hydro", "dt_courant", "dt_req", "ids", "alpha", "alpha_t")
     STATE_FIELDS = ("pos", "vel", "acc", "vel_half", "vel_pred", "bins", "t_start", "t_end")
     STEPPER_OPEN = ("t0", "now", "total", "tick", "dt_top")
     LAYOUT_FIELDS = ("order", "start", "count", "next_node", "is_leaf", "level", "origin")
@@ -421,7 +418,8 @@ class SphSolver(Solver):
         """Continue from :meth:`checkpoint_state` (no force is recomputed)."""
         st, stp = self.state, self.stepper
         for k in self.SOLVER_FIELDS:
-            setattr(self, k, np.ascontiguousarray(state[f"solver_{k}"]))
+            if f"solver_{k}" in state or k not in ("alpha", "alpha_t"):  # older: no alpha
+                setattr(self, k, np.ascontiguousarray(state[f"solver_{k}"]))
         for k in self.STATE_FIELDS:
             setattr(st, k, np.ascontiguousarray(state[f"state_{k}"]))
         st.t = float(state["state_t"])

@@ -11,7 +11,8 @@ Layout (Springel 2005; SWIFT's snapshot format)::
              the cgs base), so that every dataset is in cgs
     PartType0/Coordinates (N, 3) cm, Velocities (N, 3) cm/s, Masses (N,) g,
              SmoothingLength (N,) cm, Density (N,) g/cm^3, ParticleIDs (N,) uint64,
-             TimeBin (N,) int8, AboveRhoCrit (N,) bool
+             TimeBin (N,) int8, AboveRhoCrit (N,) bool, Alpha (N,) (the artificial
+             viscosity alpha, sph.viscosity)
 
 Each dataset carries a ``units`` attribute with its cgs unit.
 """
@@ -38,6 +39,7 @@ DATASET_UNITS = {
     "ParticleIDs": "1",
     "TimeBin": "1",
     "AboveRhoCrit": "1",
+    "Alpha": "1",
 }
 
 
@@ -98,6 +100,7 @@ def write_snapshot(solver, path, attrs: dict[str, Any]) -> None:
             "ParticleIDs": (solver.ids + 1).astype(np.uint64),
             "TimeBin": st.bins.astype(np.int8),
             "AboveRhoCrit": rho > solver.rho_crit,
+            "Alpha": solver.alpha,
         }
         for name, arr in data.items():
             ds = g.create_dataset(name, data=arr)
