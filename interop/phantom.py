@@ -103,6 +103,16 @@ class PhantomBackend(Backend):
 register(PhantomBackend())
 
 
+def alpha_range(spec: CaseSpec) -> tuple[float, float]:
+    """Phantom's (alpha, alphamax) for the case: its Cullen & Dehnen switch between
+    ``sph.av_alpha_min`` and ``sph.av_alpha_max`` when a switch is on, else pinned at
+    ``sph.av_alpha`` (Phantom has the signal-velocity form only: docs/phantom.md)."""
+    s = spec.sph
+    if s.av_switch != "none":
+        return s.av_alpha_min, s.av_alpha_max
+    return s.av_alpha, s.av_alpha
+
+
 def phantom_units(spec: CaseSpec) -> tuple[float, float, float]:
     """(udist, umass, utime) [cgs] for a case: the cloud radius, M_sun and G = 1
     with Phantom's G."""
@@ -132,8 +142,8 @@ def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
         ("tree_accuracy", f"{spec.sph.theta:.3f}", "tree opening criterion (sphgrid: sph.theta)"),
         ("hfact", f"{hfact:.4f}", f"h = hfact (m/rho)^(1/3): {spec.sph.n_neigh} neighbours"),
         ("tolh", "1.000E-04", "tolerance on h-rho iterations"),
-        ("alpha", f"{spec.sph.av_alpha:.3f}", "MINIMUM shock viscosity parameter"),
-        ("alphamax", f"{spec.sph.av_alpha:.3f}", "MAXIMUM shock viscosity parameter"),
+        ("alpha", f"{alpha_range(spec)[0]:.3f}", "MINIMUM shock viscosity parameter"),
+        ("alphamax", f"{alpha_range(spec)[1]:.3f}", "MAXIMUM shock viscosity parameter"),
         ("beta", f"{spec.sph.av_beta:.3f}", "non-linear shock viscosity parameter"),
         ("ieos", "1", "isothermal; c_s^2 = polyk from the dump header"),
         ("mu", "2.381", "mean molecular weight (unused by ieos = 1)"),
@@ -192,7 +202,7 @@ def export_phantom(spec: CaseSpec, out: Path, t_end_tff: float, name: str) -> li
         ("real", "dtmax", spec.output.snapshot_every * spec.time.t_ff_quoted / utime),
         ("real", "rhozero", rho0(spec) / (umass / udist**3)), ("real", "hfact", hfact),
         ("real", "tolh", 1e-4), ("real", "C_cour", spec.sph.courant),
-        ("real", "C_force", spec.sph.force_factor), ("real", "alpha", spec.sph.av_alpha),
+        ("real", "C_force", spec.sph.force_factor), ("real", "alpha", alpha_range(spec)[0]),
         ("real", "alphau", 0.0), ("real", "alphaB", 0.0), ("real", "massoftype", [m / umass]),
         ("real", "Bextx", 0.0), ("real", "Bexty", 0.0), ("real", "Bextz", 0.0),
         ("real", "dum", 0.0), ("real", "get_conserv", 1.0), ("real", "mtot_in", 0.0),
