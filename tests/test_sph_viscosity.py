@@ -17,8 +17,10 @@ depends on the lattice, a known limitation of lattice shock tubes in 3-D; a glas
 no such aliasing (its SPH density compressed 2.77x along x alone: +0.34% mean, 0.9% rms,
 measured).
 
-Measured (t = 0.15; h_post = 0.0234): plateau rho / rho* - 1 = -2.2% (standard), -2.4%
-(signal_velocity); shock (where rho crosses (rho* + rho_R)/2) 0.1-0.3 h_post from x_s.
+Measured (t = 0.15; h_post = 0.0234): plateau rho / rho* - 1 = -2.4% (standard), -2.6%
+(signal_velocity), -1.7% (standard + Morris-Monaghan), -2.4% (signal_velocity +
+Cullen-Dehnen); shock (where rho crosses (rho* + rho_R)/2) 0.06, 0.02, 0.12, -0.02 h_post
+from x_s.
 """
 
 from __future__ import annotations
