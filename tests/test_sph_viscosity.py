@@ -309,3 +309,12 @@ def test_switch_resume_is_bitwise_identical(tmp_path):
              for r in ("full", "part")]
     alpha = [read_snapshot(f)["Alpha"] for f in snaps]
     assert np.array_equal(alpha[0], alpha[1]) and alpha[0].max() > 0.0
+
+
+def test_phantom_export_carries_the_switch(tmp_path):
+    """The Phantom export pins Phantom's switch without one, and maps a switch's range."""
+    from interop.phantom import alpha_range
+
+    assert alpha_range(load_case("bb93")) == (1.0, 1.0)
+    spec = load_case("bb93", ["sph.av_switch=cullen_dehnen", "sph.av_alpha_max=1.5"])
+    assert alpha_range(spec) == (0.0, 1.5)
