@@ -52,7 +52,10 @@ SERIES_VARIABLES: dict[str, str] = {
 }
 #: Series variables the run loop adds to every new run, with their units (older run
 #: folders may lack them).
-LOOP_VARIABLES: dict[str, str] = {"guard_ratio": "1"}
+LOOP_VARIABLES: dict[str, str] = {"guard_ratio": "1", "n_sinks": "1", "sink_mass": "g"}
+#: The per-sink record of series.nc (dims (time, sink) and (time, sink, xyz); NaN
+#: where a sink does not exist at that time): variable -> units.
+SINK_VARIABLES: dict[str, str] = {"sink_m": "g", "sink_x": "cm", "sink_v": "cm/s"}
 REQUIRED_ATTRS = ("case", "solver", "resolution")
 STATES = ("running", "complete", "failed", "interrupted")
 #: Wall-clock seconds between rewrites of series.nc during a run.
@@ -242,6 +245,7 @@ class RunWriter:
         self.resolution = resolution
         self.attrs = dict(attrs or {})
         self.rows: list[dict[str, float]] = []
+        self.sink_rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self._last_flush = -math.inf
         self.previous_status: dict[str, Any] = {}
         self.provenance = provenance(command)
@@ -282,15 +286,18 @@ class RunWriter:
         self.resolution = meta["run"]["resolution"]
         self.provenance = meta["run"]
         self.rows = []
+        self.sink_rows = []
         self._last_flush = -math.inf
         with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
             self.attrs = {k: v for k, v in ds.attrs.items()
                           if k not in ("case", "solver", "resolution", "t_ff_quoted")}
-            keys = list(ds.data_vars)
+            keys = [k for k in ds.data_vars if ds[k].dims == ("time",)]
+            records = read_sink_records(ds)
             for i in range(ds.sizes["time"]):
                 row = {k: float(ds[k].values[i]) for k in keys}
                 if row["t"] <= t_resume * (1 + 1e-12):
                     self.rows.append(row)
+                    self.sink_rows.append(records[i])
         try:
             self.previous_status = json.loads((path / "status.json").read_text())
         except (OSError, ValueError):
@@ -325,8 +332,12 @@ class RunWriter:
                 **(extra or {})}
         atomic_write_bytes(self.path / "status.json", json.dumps(data, indent=1).encode())
 
-    def append(self, row: dict[str, float], flush: bool | None = None) -> None:
-        """Add one series row (every required variable, cgs).
+    def append(self, row: dict[str, float], flush: bool | None = None,
+               sinks: Any = None) -> None:
+        """Add one series row (every required variable, cgs) and the sinks at its time.
+
+        ``sinks`` is a :class:`cases.sinks.SinkState` (cgs) or None (no sinks); it feeds
+        the per-sink record (:data:`SINK_VARIABLES`).
 
         series.nc is rewritten when ``flush`` is true, not when it is false, and by
         default when :data:`FLUSH_INTERVAL_S` of wall time have passed since the last
@@ -338,6 +349,7 @@ class RunWriter:
         if self.rows and row["t"] <= self.rows[-1]["t"]:
             raise ValueError("series times must increase")
         self.rows.append({k: float(v) for k, v in row.items()})
+        self.sink_rows.append(_sink_record(sinks))
         if flush is None:
             flush = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
         if flush:
@@ -353,6 +365,7 @@ class RunWriter:
         for k in keys:
             ds[k].attrs["units"] = SERIES_VARIABLES.get(
                 k, LOOP_VARIABLES.get(k, self.attrs.get(f"units_{k}", "")))
+        ds = _with_sink_records(ds, self.sink_rows)
         ds.attrs.update({"case": self.spec.name, "solver": self.solver,
                          "resolution": self.resolution, "t_ff_quoted": self.spec.time.t_ff_quoted})
         for k, v in self.attrs.items():
@@ -383,6 +396,51 @@ class RunWriter:
         self.log(f"run {state}{': ' + message if message else ''}")
         self._log.close()
         self._lock.close()
+
+
+def _sink_record(sinks: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ids, mass, pos, vel) copies of a SinkState (empty arrays for None)."""
+    if sinks is None or sinks.n == 0:
+        return (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
+    return (sinks.ids.copy(), sinks.mass.copy(), sinks.pos.copy(), sinks.vel.copy())
+
+
+def _with_sink_records(ds, records):
+    """``ds`` with the per-sink variables of :data:`SINK_VARIABLES` (none: no sink ever)."""
+    ids = np.unique(np.concatenate([r[0] for r in records])) if records else np.zeros(0)
+    if ids.size == 0:
+        return ds
+    nt, ns = len(records), ids.size
+    m = np.full((nt, ns), np.nan)
+    x = np.full((nt, ns, 3), np.nan)
+    v = np.full((nt, ns, 3), np.nan)
+    for i, (rid, rm, rx, rv) in enumerate(records):
+        col = np.searchsorted(ids, rid)
+        m[i, col], x[i, col], v[i, col] = rm, rx, rv
+    ds = ds.assign_coords(sink=("sink", ids.astype(np.int64)), xyz=("xyz", ["x", "y", "z"]))
+    ds["sink_m"] = (("time", "sink"), m)
+    ds["sink_x"] = (("time", "sink", "xyz"), x)
+    ds["sink_v"] = (("time", "sink", "xyz"), v)
+    for k, unit in SINK_VARIABLES.items():
+        ds[k].attrs["units"] = unit
+    return ds
+
+
+def read_sink_records(ds) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Per series row, the (ids, mass [g], pos [cm], vel [cm/s]) of the sinks that exist
+    then, from a series Dataset (empty arrays for a series without the record)."""
+    nt = ds.sizes["time"]
+    if "sink_m" not in ds:
+        return [_sink_record(None) for _ in range(nt)]
+    ids = np.asarray(ds["sink"].values, dtype=np.int64)
+    m = np.asarray(ds["sink_m"].values)
+    x = np.asarray(ds["sink_x"].values)
+    v = np.asarray(ds["sink_v"].values)
+    out = []
+    for i in range(nt):
+        on = np.isfinite(m[i])
+        out.append((ids[on].copy(), m[i, on].copy(), x[i, on].copy(), v[i, on].copy()))
+    return out
 
 
 @dataclass

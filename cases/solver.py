@@ -27,6 +27,7 @@ import numpy as np
 
 from .checkpoint import state_nbytes
 from .errors import NumericalFailure
+from .sinks import SinkState
 from .spec import CaseSpec
 from .window import Window
 
@@ -70,9 +71,11 @@ class Solver:
         raise NotImplementedError
 
     def diagnostics(self) -> dict[str, float]:
-        """Current values of every series variable except t, t_tff, wall_s and
-        guard_ratio (cgs): at least rho_max, rho_cen [g/cm^3], mass [g], e_kin,
-        e_grav, e_therm [erg], l_z [g cm^2/s]; a method may add its own."""
+        """Current values of every series variable except t, t_tff, wall_s,
+        guard_ratio, n_sinks and sink_mass (cgs): at least rho_max, rho_cen [g/cm^3],
+        mass [g], e_kin, e_grav, e_therm [erg], l_z [g cm^2/s]; a method may add its own.
+        With sinks, ``mass`` (and momentum and l_z where reported) is the total of gas
+        and sinks (the sinks' orbital angular momentum plus their spin)."""
         raise NotImplementedError
 
     @property
@@ -118,6 +121,13 @@ class Solver:
     def guard_where(self) -> str:
         """Where and by how much the guard is broken (called once, when it first is)."""
         return ""
+
+    def sinks(self) -> SinkState:
+        """The sink particles now (cgs, :class:`cases.sinks.SinkState`); the run loop
+        writes ``n_sinks``, ``sink_mass`` and the per-sink record from it. A method
+        with sinks returns them also when they are off (then empty); the checkpoint
+        state must carry them (``SinkState.to_arrays``) for a bit-identical resume."""
+        return SinkState.empty()
 
     def events(self) -> list[str]:
         """Messages since the last call that the run loop prints and logs."""

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import UserError
+from .units import M_SUN
 
 DATA_DIR = Path(__file__).parent / "data"
 
@@ -147,8 +148,25 @@ class Output:
                                      min=0.0, min_open=True)
 
 
+@dataclass(frozen=True)
+class Sinks:
+    """Sink particles (docs/cases.md, 'Sinks'; read through ``cases.sinks.sink_params``)."""
+
+    enabled: bool = _f(False, "", "sink particles on/off (off: no sink code runs)", kind=bool)
+    rho_create: float = _f(0.0, "g/cm^3", "creation density (0: the method's resolution limit, "
+                           "SPH rho_crit of eq. 7, grid the Truelove density of "
+                           "grid.heating_eta on the finest level)", min=0.0)
+    accretion_radius: float = _f(0.0, "cm", "SPH accretion radius (0: 2 h of a particle at "
+                                 "the creation density)", min=0.0)
+    accretion_cells: float = _f(4.0, "", "grid accretion radius in finest-level cells",
+                                min=1.0, max=16.0)
+    softening: float = _f(0.0, "cm", "spline softening radius of sink gravity (Newtonian "
+                          "beyond it; 0: the accretion radius)", min=0.0)
+
+
 SECTIONS: dict[str, type] = {
     "cloud": Cloud, "eos": Eos, "time": Time, "sph": Sph, "grid": Grid, "output": Output,
+    "sinks": Sinks,
 }
 
 
@@ -164,6 +182,7 @@ class CaseSpec:
     sph: Sph = field(default_factory=Sph)
     grid: Grid = field(default_factory=Grid)
     output: Output = field(default_factory=Output)
+    sinks: Sinks = field(default_factory=Sinks)
 
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict (TOML-writable)."""
@@ -312,10 +331,30 @@ def _check_consistency(spec: CaseSpec) -> None:
                 raise SpecError(
                     f"grid.{ax} = {n}: the first subgrid would be larger than the box (at most "
                     f"base_cells * first_refinement = {g.base_cells * g.first_refinement})")
+    _check_sinks(spec)
     if spec.output.snapshot_every < spec.output.every:
         raise SpecError(
             f"output.snapshot_every = {spec.output.snapshot_every}: must be >= output.every "
             f"= {spec.output.every}")
+
+
+def _check_sinks(spec: CaseSpec) -> None:
+    """Sink keys that cannot describe a collapse: creation at or below the initial mean
+    density (the whole cloud would qualify) or an accretion radius beyond the cloud."""
+    k = spec.sinks
+    rho0 = spec.cloud.mass * M_SUN / (4.0 / 3.0 * math.pi * spec.cloud.radius**3)
+    if 0.0 < k.rho_create <= rho0:
+        raise SpecError(
+            f"sinks.rho_create = {k.rho_create:g}: must exceed the initial mean density "
+            f"{rho0:.3g} g/cm^3 (else the whole cloud qualifies for sinks)")
+    if k.accretion_radius >= spec.cloud.radius:
+        raise SpecError(
+            f"sinks.accretion_radius = {k.accretion_radius:g}: must be smaller than the cloud "
+            f"radius {spec.cloud.radius:g} cm")
+    if k.softening >= spec.cloud.radius:
+        raise SpecError(
+            f"sinks.softening = {k.softening:g}: must be smaller than the cloud radius "
+            f"{spec.cloud.radius:g} cm")
 
 
 def spec_from_dict(data: dict[str, Any], source: str = "<dict>") -> CaseSpec:

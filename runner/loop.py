@@ -267,9 +267,12 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                 row = {"t": solver.t, "t_tff": solver.t / t_unit, "wall_s": elapsed()}
                 row.update(diag)
                 row["guard_ratio"] = solver.guard_ratio()
+                sinks = solver.sinks()
+                row["n_sinks"] = sinks.n
+                row["sink_mass"] = sinks.total_mass
                 if check_guard() and not stopped:
                     stopped = "stopped at the resolution guard (--stop-at-guard)"
-                writer.append(row)
+                writer.append(row, sinks=sinks)
                 t_out = solver.t / t_unit
                 if stopped or t_out >= next_snap - 1e-9 or k == len(outs) - 1:
                     attrs = {"index": snap_index, "t": solver.t, "t_tff": t_out}
