@@ -44,10 +44,19 @@ def solver_diagnostics(solver) -> dict[str, float]:
     e_therm = thermal_energy(m * u.mass, rho_cgs, eos_cgs)
     bins = st.bins
     dt_top = solver.stepper.last_dt_top
+    mass = float(m.sum())
+    ks = solver.sink
+    if ks is not None and ks.n:  # totals of gas and sinks, sinks predicted to t
+        sk = ks.state_cgs(u, solver.t_code)
+        mass += sk.total_mass / u.mass
+        p = p + sk.momentum()
+        l_z += float(sk.angular_momentum()[2]) / u.angular_momentum
+        e_kin += 0.5 * float(np.sum(sk.mass * (sk.vel ** 2).sum(axis=1))) / u.energy
+        e_grav += ks.potential_energy(st.pos, m, sk.pos / u.length)
     return {
         "rho_max": float(rho_cgs.max()),
         "rho_cen": float(rho_cen),
-        "mass": float(m.sum() * u.mass),
+        "mass": mass * u.mass,
         "e_kin": e_kin * u.energy,
         "e_grav": e_grav * u.energy,
         "e_therm": float(e_therm),

@@ -35,11 +35,13 @@ from scipy.spatial import cKDTree
 from cases.derived import cloud_mass, critical_density
 from cases.eos import eos_params
 from cases.ic_particles import make_particles
+from cases.sinks import SinkState, sink_params
 from cases.solver import NumericalFailure, Solver
 from cases.spec import CaseSpec
 from cases.units import CodeUnits
 
 from . import diagnostics as diag
+from . import sinks as sph_sinks
 from . import snapshot
 from .density import SEARCH_FACTOR, compute_density, h_factor
 from .forces import (
@@ -131,6 +133,12 @@ class SphSolver(Solver):
         Initial particles (cgs); ``make_particles(spec)`` when omitted.
     dt_max_tff : float
         Longest top-level step in units of the quoted free-fall time.
+    self_gravity : bool
+        Gas self-gravity on (off: only the sinks attract the gas, e.g. a Bondi test).
+    sinks : cases.sinks.SinkState, optional
+        Sinks present from the start (cgs); they switch the sink code on
+        (``sph.sinks``) even when ``sinks.enabled`` is false, but only an enabled case
+        creates new ones.
     """
 
     name = "sph"
@@ -138,14 +146,17 @@ class SphSolver(Solver):
     supports_checkpoints = True
 
     def __init__(self, spec: CaseSpec, max_bins: int | None = None, limiter: bool = True,
-                 particles=None, dt_max_tff: float = 0.05):
+                 particles=None, dt_max_tff: float = 0.05, self_gravity: bool = True,
+                 sinks: SinkState | None = None):
         self.spec = spec
+        self.self_gravity = bool(self_gravity)
         s = spec.sph
         self.units = CodeUnits(length=spec.cloud.radius, mass=cloud_mass(spec))
         u = self.units
         p = make_particles(spec) if particles is None else particles
         n = p.mass.size
         self.n = n
+        self.n0 = n  # particles at the start (accretion removes some)
         self.mass = np.ascontiguousarray(p.mass / u.mass)
         pos = np.ascontiguousarray(p.pos / u.length)
         vel = np.ascontiguousarray(p.vel / u.velocity)
@@ -180,6 +191,8 @@ class SphSolver(Solver):
         self.timing = {"tree_seconds": 0.0, "neighbours_seconds": 0.0, "density_seconds": 0.0,
                        "forces_seconds": 0.0, "gravity_seconds": 0.0}
         self.state = BlockState(pos=pos, vel=vel, acc=np.zeros((n, 3)))
+        self.sink = self._sink_setup(sinks)
+        self._last_active = np.zeros(0, dtype=np.int64)
         # octree node layout of the open top-level step (None: build a new tree)
         self.layout: Tree | None = None
         all_idx = np.arange(n, dtype=np.int64)
@@ -190,6 +203,23 @@ class SphSolver(Solver):
         self.steps = 0
         self.top_steps = 0
         self.t_drift = 0.0
+
+    def _sink_setup(self, initial: SinkState | None):
+        """The run's :class:`sph.sinks.SphSinks` (None: sinks off, no sink code runs)."""
+        params = sink_params(self.spec)
+        self.sinks_create = params.enabled
+        if not params.enabled and (initial is None or initial.n == 0):
+            return None
+        u = self.units
+        ks = sph_sinks.sink_setup(params, u, float(self.mass.mean()), self.h_fact, self.h_min,
+                                  self.rho_crit, self.force_factor)
+        if initial is not None:
+            for k in range(initial.n):
+                ks.add(initial.mass[k] / u.mass, initial.pos[k] / u.length,
+                       initial.vel[k] / u.velocity, initial.spin[k] / u.angular_momentum,
+                       initial.t_form[k] / u.time)
+            ks.acc = ks.accelerations(self.state.pos, self.mass)
+        return ks
 
     # ---------------------------------------------------------------- physics
     def _gather(self, tree):
@@ -224,6 +254,7 @@ class SphSolver(Solver):
         st = self.state
         pos = st.pos
         vp = st.vel_pred if vel_pred is None else vel_pred
+        tm = self.timing
         t0 = time.perf_counter()
         # One symmetric search with every h enlarged by SEARCH_FACTOR serves both the
         # density (gather within 2 SEARCH_FACTOR h_i) and the forces (2 max(h_i, h_j))
@@ -250,13 +281,22 @@ class SphSolver(Solver):
         hydro_accelerations(pos, vp, self.table, active, Neighbours(*nbrs), self.viscosity,
                             self.acc_hydro, self.dt_courant)
         t4 = time.perf_counter()
-        tree_gravity(tree, pos, self.mass, self.h, active, G=1.0, theta=self.theta,
-                     form=self.form, eps_fixed=self.eps_fixed, out=(self.acc_grav, self.pot))
+        if self.self_gravity:
+            tree_gravity(tree, pos, self.mass, self.h, active, G=1.0, theta=self.theta,
+                         form=self.form, eps_fixed=self.eps_fixed,
+                         out=(self.acc_grav, self.pot))
+        else:
+            self.acc_grav[active] = 0.0
+            self.pot[active] = 0.0
         t5 = time.perf_counter()
         st.acc[active] = self.acc_hydro[active] + self.acc_grav[active]
+        if self.sink is not None:  # sinks to this substep's time, then their pull
+            self.sink.advance(st.t, pos, st.vel_half, self.mass)
+            st.acc[active] += self.sink.on_gas(pos, active)[0]
+            self._last_active = active
+            tm["sinks_seconds"] = tm.get("sinks_seconds", 0.0) + time.perf_counter() - t5
         self.dt_req[active] = requested_dt(self.h[active], st.acc[active],
                                            self.dt_courant[active], self.force_factor)
-        tm = self.timing
         tm["tree_seconds"] += t1 - t0
         tm["neighbours_seconds"] += (t2 - t1) + (t3b - t3)
         tm["density_seconds"] += t3 - t2
@@ -281,13 +321,13 @@ class SphSolver(Solver):
         return float(self.rho.max() * self.units.density)
 
     def resolution(self) -> str:
-        """'N=<particles>'."""
-        return f"N={self.n}"
+        """'N=<particles at the start>'."""
+        return f"N={self.n0}"
 
     def series_attrs(self) -> dict[str, Any]:
         """rho_crit (eq. 7), N, the softening choice and h_min (cgs)."""
         s = self.spec.sph
-        return {"rho_crit": self.rho_crit, "n_particles": self.n, "softening": s.softening,
+        return {"rho_crit": self.rho_crit, "n_particles": self.n0, "softening": s.softening,
                 "epsilon": s.epsilon if s.epsilon == "h" else float(s.epsilon),
                 "h_min": s.h_min}
 
@@ -342,6 +382,8 @@ class SphSolver(Solver):
         done = 0
         while stp.next_time() <= stop * (1.0 + 1e-12):
             updates += stp.substep()
+            if self.sink is not None:
+                self._sink_substep()
             done += 1
             if not stp.in_flight:
                 self.top_steps += 1
@@ -354,6 +396,33 @@ class SphSolver(Solver):
                 return updates
         self.t_drift = stop if stp.in_flight else self.state.t
         return updates
+
+    def _sink_substep(self) -> None:
+        """Accretion and creation after a substep (``sph.sinks.after_substep``)."""
+        t0 = time.perf_counter()
+        ks = self.sink
+        if not self.sinks_create:
+            rho_create, ks.rho_create = ks.rho_create, math.inf
+        try:
+            sph_sinks.after_substep(self, self._last_active)
+        finally:
+            if not self.sinks_create:
+                ks.rho_create = rho_create
+        self.timing["sinks_seconds"] = (self.timing.get("sinks_seconds", 0.0)
+                                        + time.perf_counter() - t0)
+
+    def sinks(self) -> SinkState:
+        """The sinks predicted to :attr:`t` (cgs); empty when sinks are off."""
+        if self.sink is None:
+            return SinkState.empty()
+        return self.sink.state_cgs(self.units, self.t_code)
+
+    def events(self) -> list[str]:
+        """Sink formation messages since the last call."""
+        if self.sink is None or not self.sink.messages:
+            return []
+        out, self.sink.messages = self.sink.messages, []
+        return out
 
     @property
     def t_code(self) -> float:
@@ -409,6 +478,8 @@ class SphSolver(Solver):
         out["t_drift"] = float(self.t_drift)
         out["top_steps"] = int(self.top_steps)
         out["stepper_in_flight"] = int(stp.in_flight)
+        if self.sink is not None:
+            out.update(self.sink.to_arrays())
         for k in self.STEPPER_OPEN:
             out[f"stepper_{k}"] = getattr(stp, k)
         if self.layout is not None:
@@ -442,8 +513,10 @@ class SphSolver(Solver):
                 float(state["stepper_t0"]), int(state["stepper_now"]),
                 int(state["stepper_total"]), float(state["stepper_tick"]),
                 float(state["stepper_dt_top"]))
-        self.layout = self._restore_layout(state)
         self.n = self.mass.size
+        if self.sink is not None:
+            self.sink.restore(state)
+        self.layout = self._restore_layout(state)
         self.table = np.zeros((self.n, TABLE_COLUMNS))
         self._refresh_table(np.arange(self.n, dtype=np.int64))
 
@@ -462,9 +535,22 @@ class SphSolver(Solver):
         skeleton = Tree(**parts, **empty, size=float(state["layout_size"]))
         return refit_tree(skeleton, self.state.pos, self.mass, self.h)
 
+    def _outside_sinks(self) -> np.ndarray:
+        """Mask of the gas particles outside every sink's accretion radius."""
+        ok = np.ones(self.n, dtype=bool)
+        if self.sink is not None:
+            for x in self.sink.pos:
+                ok[sph_sinks.sk.within(self.state.pos, x, self.sink.r_acc)] = False
+        return ok
+
     def guard_ratio(self) -> float:
-        """The resolution guard rho_max / rho_crit (Bate & Burkert 1997, eq. 7)."""
-        return self.rho_max / self.rho_crit
+        """The resolution guard rho_max / rho_crit (Bate & Burkert 1997, eq. 7), over the
+        gas outside the sinks' accretion radii (accreted gas is no longer gas)."""
+        if self.sink is None or self.sink.n == 0:
+            return self.rho_max / self.rho_crit
+        ok = self._outside_sinks()
+        rho = float(self.rho[ok].max()) if ok.any() else 0.0
+        return rho * self.units.density / self.rho_crit
 
     def guard_where(self) -> str:
         """Where the densest particle is [cm] and the mass fraction above rho_crit."""
@@ -473,10 +559,11 @@ class SphSolver(Solver):
     def rho_crit_report(self) -> str:
         """Where the densest particle is [cm] and the mass fraction above rho_crit."""
         u = self.units
-        i = int(np.argmax(self.rho))
+        rho = np.where(self._outside_sinks(), self.rho, 0.0)
+        i = int(np.argmax(rho))
         x, y, z = self.state.pos[i] * u.length
         rc = self.rho_crit / u.density
-        frac = float(self.mass[self.rho > rc].sum() / self.mass.sum())
+        frac = float(self.mass[rho > rc].sum() / self.mass.sum())
         return (f"densest particle at (x, y, z) = ({x:.3e}, {y:.3e}, {z:.3e}) cm, "
                 f"mass fraction above rho_crit {frac:.3e}")
 

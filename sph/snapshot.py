@@ -12,6 +12,9 @@ Layout (Springel 2005; SWIFT's snapshot format)::
     PartType0/Coordinates (N, 3) cm, Velocities (N, 3) cm/s, Masses (N,) g,
              SmoothingLength (N,) cm, Density (N,) g/cm^3, ParticleIDs (N,) uint64,
              TimeBin (N,) int8, AboveRhoCrit (N,) bool
+    Sinks    (runs with sinks) Coordinates (S, 3) cm, Velocities (S, 3) cm/s,
+             Masses (S,) g, Spin (S, 3) g cm^2/s, FormationTime (S,) s,
+             ParticleIDs (S,) int64 (the sink ids of series.nc)
 
 Each dataset carries a ``units`` attribute with its cgs unit.
 """
@@ -39,6 +42,8 @@ DATASET_UNITS = {
     "TimeBin": "1",
     "AboveRhoCrit": "1",
 }
+SINK_UNITS = {"Coordinates": "cm", "Velocities": "cm/s", "Masses": "g",
+              "Spin": "g cm^2/s", "FormationTime": "s", "ParticleIDs": "1"}
 
 
 def _attr_value(v: Any) -> Any:
@@ -102,7 +107,29 @@ def write_snapshot(solver, path, attrs: dict[str, Any]) -> None:
         for name, arr in data.items():
             ds = g.create_dataset(name, data=arr)
             ds.attrs["units"] = DATASET_UNITS[name]
+        if solver.sink is not None:
+            _write_sinks(f, solver.sinks())
     os.replace(tmp, path)
+
+
+def _write_sinks(f, sinks) -> None:
+    """The ``Sinks`` group (cgs) of a :class:`cases.sinks.SinkState`."""
+    g = f.create_group("Sinks")
+    data = {"Coordinates": sinks.pos, "Velocities": sinks.vel, "Masses": sinks.mass,
+            "Spin": sinks.spin, "FormationTime": sinks.t_form, "ParticleIDs": sinks.ids}
+    for name, arr in data.items():
+        g.create_dataset(name, data=arr).attrs["units"] = SINK_UNITS[name]
+
+
+def read_sinks(path) -> dict[str, np.ndarray]:
+    """The sinks of a snapshot: ids, pos [cm], vel [cm/s], mass [g] (empty without)."""
+    with h5py.File(path, "r") as f:
+        if "Sinks" not in f:
+            return {"ids": np.zeros(0, np.int64), "pos": np.zeros((0, 3)),
+                    "vel": np.zeros((0, 3)), "mass": np.zeros(0)}
+        g = f["Sinks"]
+        return {"ids": g["ParticleIDs"][...], "pos": g["Coordinates"][...],
+                "vel": g["Velocities"][...], "mass": g["Masses"][...]}
 
 
 def read_snapshot(path) -> dict[str, Any]:
@@ -173,6 +200,7 @@ class SphSnapshots(SnapshotFormat):
         return {"pos": p["pos"], "mass": p["mass"], "rho": p["rho"]}
 
     def total_mass(self, path) -> float:
-        """Sum of the particle masses [g]."""
+        """Sum of the particle and sink masses [g]."""
         with h5py.File(path, "r") as f:
-            return float(f["PartType0"]["Masses"][...].sum())
+            sinks = float(f["Sinks"]["Masses"][...].sum()) if "Sinks" in f else 0.0
+            return float(f["PartType0"]["Masses"][...].sum()) + sinks
