@@ -151,6 +151,7 @@ class SphSinks:
     vel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     acc: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     spin: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    torque: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     t_form: np.ndarray = field(default_factory=lambda: np.zeros(0))
     next_id: int = 0
     refused: dict = field(default_factory=lambda: {k: 0 for k in TESTS})
@@ -202,6 +203,8 @@ class SphSinks:
             if t + dt > t_new * (1.0 - 1e-15):
                 dt = t_new - t
             self.vel += 0.5 * dt * self.acc
+            self.spin += 0.5 * dt * self.torque  # the pending couple of absorbed forces
+            self.torque[:] = 0.0
             self.pos += dt * self.vel
             t_next = t + dt if t + dt < t_new else t_new
             lag = t_new - t_next
@@ -234,20 +237,33 @@ class SphSinks:
         self.pos = np.vstack([self.pos, x[None, :]])
         self.vel = np.vstack([self.vel, v[None, :]])
         self.acc = np.vstack([self.acc, np.zeros((1, 3))])
+        self.torque = np.vstack([self.torque, np.zeros((1, 3))])
         self.spin = np.vstack([self.spin, spin[None, :]])
         self.t_form = np.append(self.t_form, t)
         self.next_id = sid + 1
         return sid
 
-    def absorb(self, s, m, x, v) -> None:
-        """Sink row s takes the particles (masses m, positions x, velocities v)."""
-        mt, xc, vc, spin = sk.merge_into(float(self.mass[s]), self.pos[s].copy(),
-                                         self.vel[s].copy(), self.spin[s].copy(),
-                                         np.ascontiguousarray(m), np.ascontiguousarray(x),
-                                         np.ascontiguousarray(v))
+    def absorb(self, s, m, x, v, a) -> None:
+        """Sink row s takes the particles (masses m, positions x, velocities v,
+        accelerations a).
+
+        The sink's acceleration becomes the mass-weighted mean of its own and the
+        particles' (the total force on the pieces): the next half kick then gives the
+        merged body the momentum that the pieces would have received, which is what
+        the rest of the gas, kicked with its forces of the same time, balances.  The
+        torque of those forces about the new centre of mass is kept as a couple on the
+        spin for the next half kick, so that the angular momentum balances as well.
+        """
+        m_old, x_old, a_old = float(self.mass[s]), self.pos[s].copy(), self.acc[s].copy()
+        mt, xc, vc, spin = sk.merge_into(m_old, x_old, self.vel[s].copy(),
+                                         self.spin[s].copy(), np.ascontiguousarray(m),
+                                         np.ascontiguousarray(x), np.ascontiguousarray(v))
+        self.acc[s] = (m_old * a_old + (m[:, None] * a).sum(axis=0)) / mt
+        self.torque[s] += m_old * np.cross(x_old - xc, a_old) + np.cross(
+            x - xc, m[:, None] * a).sum(axis=0)
         self.mass[s], self.pos[s], self.vel[s], self.spin[s] = mt, xc, vc, spin
 
-    ARRAYS = ("ids", "mass", "pos", "vel", "acc", "spin", "t_form")
+    ARRAYS = ("ids", "mass", "pos", "vel", "acc", "spin", "torque", "t_form")
 
     def to_arrays(self) -> dict:
         """Checkpoint entries (code units), bit for bit."""
@@ -264,7 +280,8 @@ class SphSinks:
             return
         for k in self.ARRAYS:
             arr = np.ascontiguousarray(state[f"sinks_{k}"])
-            setattr(self, k, arr.reshape(-1, 3) if k in ("pos", "vel", "acc", "spin") else arr)
+            setattr(self, k, arr.reshape(-1, 3) if k in ("pos", "vel", "acc", "spin", "torque")
+                    else arr)
         self.next_id = int(state["sinks_next_id"])
         self.t = float(state["sinks_t"])
         self.refused = {k: int(state.get(f"sinks_refused_{k}", 0)) for k in TESTS}
@@ -344,7 +361,7 @@ def after_substep(solver, active) -> None:
             rows, which = active[hit], tgt[hit]
             for s in np.unique(which):
                 sel = rows[which == s]
-                ks.absorb(int(s), solver.mass[sel], st.pos[sel], st.vel[sel])
+                ks.absorb(int(s), solver.mass[sel], st.pos[sel], st.vel[sel], st.acc[sel])
             taken[rows] = True
     cand = active[solver.rho[active] > ks.rho_create]
     if cand.size:
@@ -366,7 +383,8 @@ def after_substep(solver, active) -> None:
                                              np.ascontiguousarray(m), np.ascontiguousarray(x),
                                              np.ascontiguousarray(v))
             sid = ks.add(mt, xc, vc, spin, t)
-            ks.acc[-1] = 0.0
+            ks.acc[-1] = (m[:, None] * st.acc[rows]).sum(axis=0) / mt  # as in absorb
+            ks.torque[-1] = np.cross(x - xc, m[:, None] * st.acc[rows]).sum(axis=0)
             taken[rows] = True
             u = solver.units
             ks.messages.append(
@@ -376,5 +394,3 @@ def after_substep(solver, active) -> None:
                 f"(alpha = {chk.alpha:.3f}, beta = {chk.beta:.3f})")
     if taken.any():
         drop_particles(solver, np.flatnonzero(taken))
-        if ks.n:
-            ks.acc = ks.accelerations(st.pos, solver.mass)
