@@ -231,7 +231,8 @@ def _fmt(v) -> str:
 def cmd_cases(args) -> int:
     for name in builtin_cases():
         spec = load_case(name)
-        print(f"{name:18s} {spec.description}")
+        tag = " [sinks on]" if spec.sinks.enabled else ""
+        print(f"{name:18s} {spec.description}{tag}")
     return 0
 
 
