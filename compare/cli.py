@@ -380,14 +380,37 @@ def cmd_compare(args) -> int:
     stimes = list(args.slice_times) if args.slice_times else [1.0, 1.1, 1.2, 1.25, 1.3]
     if any(r.snapshots for r in runs):
         figs.append(plot_slices(runs, stimes, args.out / "slices.png"))
+    sink_text, sink_json = _compare_sinks(runs, [run_label(r) for r in runs], args.out, figs)
     if args.json:
         print(json.dumps({"reference": ref_label, "runs": [s.as_dict() for s in summaries],
+                          "sinks": sink_json,
                           "files": [str(args.out / "comparison.nc"), *map(str, figs)]},
                          indent=1))
     else:
         print(format_table(summaries, ref_label))
+        if sink_text:
+            print("\n" + sink_text)
         print(f"\nwrote {args.out / 'comparison.nc'}, " + ", ".join(str(f) for f in figs))
     return 0
+
+
+def _compare_sinks(runs, labels, out: Path, figs: list) -> tuple[str, list]:
+    """The sink table and figure (sinks.png) when any run had sinks (else '', [])."""
+    from .sinks import has_sinks, plot_sinks, sink_series, sink_table
+
+    if not any(has_sinks(r) for r in runs):
+        return "", []
+    figs.append(plot_sinks(runs, labels, out / "sinks.png"))
+    rows = []
+    for run, label in zip(runs, labels):
+        s = sink_series(run.series)
+        last = -1
+        rows.append({"run": label, "t_form_tff": {str(k): v for k, v in s.t_form.items()},
+                     "t_tff": float(s.t_tff[last]), "n_sinks": float(s.n_sinks[last]),
+                     "sink_mass": float(s.sink_mass[last]),
+                     "separation": float(s.separation[last]),
+                     "mass_ratio": float(s.mass_ratio[last])})
+    return sink_table(runs, labels), rows
 
 
 def cmd_converge(args) -> int:
