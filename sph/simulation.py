@@ -569,8 +569,12 @@ class SphSolver(Solver):
 
     def progress(self) -> dict[str, Any]:
         """Bins in use, the number of substeps and of completed top-level steps."""
-        return {"bins": int(np.unique(self.state.bins).size),
-                "substeps": self.stepper.substeps, "top_steps": self.top_steps}
+        out = {"bins": int(np.unique(self.state.bins).size),
+               "substeps": self.stepper.substeps, "top_steps": self.top_steps}
+        if self.sink is not None:
+            out["sinks"] = self.sink.n
+            out["refused"] = sum(self.sink.refused.values())
+        return out
 
     def check_state(self) -> None:
         """Raise ``NumericalFailure`` for a non-finite or non-positive density or a
