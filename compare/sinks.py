@@ -118,6 +118,7 @@ def plot_sinks(runs: list[Run], labels: list[str], path, styles: list[dict] | No
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    first = min((sink_series(r.series).first_formation for r in runs), default=np.nan)
     panels = (("n_sinks", "number of sinks", 1.0), ("sink_mass", "sink mass [M_sun]", M_SUN),
               ("separation", "separation [AU]", AU), ("mass_ratio", "mass ratio q", 1.0))
     for k, run in enumerate(runs):
@@ -128,6 +129,8 @@ def plot_sinks(runs: list[Run], labels: list[str], path, styles: list[dict] | No
             ax.set_ylabel(ylabel)
     for ax in axes[1]:
         ax.set_xlabel("t / t_ff")
+    if np.isfinite(first):  # from a little before the first sink on
+        axes[0, 0].set_xlim(left=first - 0.05)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
