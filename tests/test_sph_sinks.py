@@ -205,13 +205,16 @@ def test_bondi_accretion_rate():
 
 # ------------------------------------------------------------------ restart
 def test_checkpoint_and_resume_with_sinks_is_bit_identical(tmp_path):
-    """A run stopped after its sink formed (1.09 t_ff) and resumed from the checkpoint
-    writes the same series, sink record included, bit for bit."""
-    spec = load_case(CLUMP, ["output.every=0.05", "output.checkpoint_every_tff=0.05"])
+    """A run stopped after its sink formed (1.09 t_ff) and resumed from its checkpoint
+    at 1.2 t_ff writes the same series, sink record included, bit for bit."""
+    spec = load_case(CLUMP, ["output.every=0.05", "output.snapshot_every=0.5",
+                             "output.checkpoint_every_tff=0.6"])
     entry = registry.get("sph")
     assert run_case(entry, spec, tmp_path / "full", until=1.3, quiet=True) == 0
-    assert run_case(entry, spec, tmp_path / "part", until=1.15, quiet=True) == 0
+    assert run_case(entry, spec, tmp_path / "part", until=1.25, quiet=True) == 0
     assert run_case(entry, spec, tmp_path / "part", until=1.3, quiet=True, resume=True) == 0
+    assert "resumed from checkpoint_0001.h5 at t/t_ff = 1.2000" in (
+        tmp_path / "part" / "run.log").read_text()
     with xr.open_dataset(tmp_path / "full" / "series.nc", engine="h5netcdf") as a, \
             xr.open_dataset(tmp_path / "part" / "series.nc", engine="h5netcdf") as b:
         assert a["n_sinks"].values[-1] >= 1 and "sink_m" in a
@@ -222,10 +225,10 @@ def test_checkpoint_and_resume_with_sinks_is_bit_identical(tmp_path):
 
 
 # ------------------------------------------------------------------ bb93_sinks
-@pytest.mark.slow
 def test_bb93_sinks_runs_past_the_guard(tmp_path):
-    """bb93_sinks at N = 3000 to 1.4 t_ff (~40 s): sinks form once the gas passes
-    rho_crit (~1.2 t_ff at this N) and the run goes on, mass (gas + sinks) exact."""
+    """bb93_sinks at N = 3000 to 1.4 t_ff (33 s with another run on the machine): sinks
+    form once the gas passes rho_crit (~1.2 t_ff at this N) and the run goes on, mass
+    (gas + sinks) exact to round-off."""
     spec = load_case("bb93_sinks", ["sph.n_particles=3000"])
     assert run_case(registry.get("sph"), spec, tmp_path / "r", until=1.4, quiet=True) == 0
     with xr.open_dataset(tmp_path / "r" / "series.nc", engine="h5netcdf") as ds:
