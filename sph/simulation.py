@@ -192,6 +192,7 @@ class SphSolver(Solver):
                        "forces_seconds": 0.0, "gravity_seconds": 0.0}
         self.state = BlockState(pos=pos, vel=vel, acc=np.zeros((n, 3)))
         self.sink = self._sink_setup(sinks)
+        self.nbrs_keep = None  # particles left of the stepper's stored lists (sph.sinks)
         self._last_active = np.zeros(0, dtype=np.int64)
         # octree node layout of the open top-level step (None: build a new tree)
         self.layout: Tree | None = None
@@ -374,6 +375,7 @@ class SphSolver(Solver):
             return 0
         stp = self.stepper
         if not stp.in_flight:
+            sph_sinks.settle_neighbour_lists(self)
             self.reorder()
             self.layout = build_tree(self.state.pos, self.mass, self.h)
             stp.begin_top(self.dt_max)
@@ -401,6 +403,8 @@ class SphSolver(Solver):
         """Accretion and creation after a substep (``sph.sinks.after_substep``)."""
         t0 = time.perf_counter()
         ks = self.sink
+        if not self.stepper.in_flight:  # the step closed: its lists are fresh
+            self.nbrs_keep = None
         if not self.sinks_create:
             rho_create, ks.rho_create = ks.rho_create, math.inf
         try:
@@ -464,6 +468,7 @@ class SphSolver(Solver):
         """Every array and counter of the solver, the block state and the stepper (code
         units), so that a restored run continues bit for bit as the uninterrupted one."""
         st, stp = self.state, self.stepper
+        sph_sinks.settle_neighbour_lists(self)
         out: dict[str, Any] = {f"solver_{k}": getattr(self, k).copy() for k in self.SOLVER_FIELDS}
         out.update({f"state_{k}": getattr(st, k).copy() for k in self.STATE_FIELDS})
         out["state_t"] = float(st.t)

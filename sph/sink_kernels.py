@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from cases.eos import internal_energy
+
 from .kernel import dw_cubic
 from .softening import kernel_force_potential, pair_potential
 
@@ -273,3 +275,48 @@ def merge_into(m_s, x_s, v_s, l_s, m, x, v):
         dv = v[k] - vc
         spin += m[k] * np.cross(dr, dv)
     return mt, xc, vc, spin
+
+
+@njit(cache=True)
+def restrict_csr(start, count, nbr, keep):
+    """A CSR (start, count, nbr) of N rows restricted to the rows and entries with
+    ``keep`` true, renumbered to the kept rows; returns the new (start, count, nbr)."""
+    n = keep.size
+    new_index = np.empty(n, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        new_index[i] = k
+        if keep[i]:
+            k += 1
+    c = np.zeros(k, dtype=np.int64)
+    for i in range(n):
+        if keep[i]:
+            m = 0
+            for q in range(start[i], start[i] + count[i]):
+                if keep[nbr[q]]:
+                    m += 1
+            c[new_index[i]] = m
+    s = np.zeros(k, dtype=np.int64)
+    for r in range(1, k):
+        s[r] = s[r - 1] + c[r - 1]
+    total = s[k - 1] + c[k - 1] if k else 0
+    out = np.empty(total, dtype=np.int64)
+    for i in range(n):
+        if keep[i]:
+            w = s[new_index[i]]
+            for q in range(start[i], start[i] + count[i]):
+                j = nbr[q]
+                if keep[j]:
+                    out[w] = new_index[j]
+                    w += 1
+    return s, c, out
+
+
+@njit(cache=True)
+def specific_energies(rho, rows, eos):
+    """u(rho) (cases.eos.internal_energy) of the particles ``rows``, into an (N,) array
+    that is zero elsewhere."""
+    out = np.zeros(rho.size)
+    for k in range(rows.size):
+        out[rows[k]] = internal_energy(rho[rows[k]], eos)
+    return out

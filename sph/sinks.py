@@ -16,7 +16,7 @@ Everything here is in the solver's code units (G = 1); the numba kernels are in
   that were active in the substep (their velocities are synchronised).
 
 Creation (BBP95, Section 2.2): a gas particle denser than the creation density, with
-``h < r_acc / 2``, outside every sink's accretion radius, is a candidate; the
+``h <= r_acc / 2``, outside every sink's accretion radius, is a candidate; the
 particles within ``r_acc`` of it form the clump that must pass every test: the ratio
 of thermal to gravitational energy ``alpha <= 1/2``, ``alpha + beta <= 1`` with beta
 the ratio of rotational to gravitational energy, total energy (kinetic in the
@@ -45,7 +45,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cases.eos import internal_energy
 from cases.sinks import SinkParams, SinkState
 
 from . import sink_kernels as sk
@@ -92,15 +91,13 @@ def creation_check(i, rows, pos, vel, acc, mass, h, rho, omega, eos, r_acc,
     sink_pos : (S, 3) float, optional
         Existing sinks (the candidate must lie outside their accretion radii).
     """
-    if not h[i] < 0.5 * r_acc:
+    if not h[i] <= 0.5 * r_acc:  # equality: h at sph.h_min with the default r_acc = 2 h_min
         return CreationCheck(False, "h", rows.size)
     if sink_pos is not None and sink_pos.shape[0]:
         d = np.sqrt(((sink_pos - pos[i]) ** 2).sum(axis=1))
         if (d < r_acc).any():
             return CreationCheck(False, "inside_sink", rows.size)
-    u = np.array([internal_energy(r, eos) for r in rho[rows]])
-    u_all = np.zeros(mass.size)
-    u_all[rows] = u
+    u_all = sk.specific_energies(rho, rows, eos)
     e_th, e_kin, e_rot, e_grav = sk.clump_energies(pos, vel, mass, h, u_all, rows)
     alpha = e_th / abs(e_grav)
     beta = e_rot / abs(e_grav)
@@ -311,23 +308,25 @@ def sink_setup(params: SinkParams, units, particle_mass: float, h_fact: float, h
 
 def remap_csr(csr, keep):
     """A CSR (start, count, nbr) of N rows restricted to the rows and entries ``keep``."""
-    start, count, nbr = csr
-    new_index = np.cumsum(keep) - 1
-    rows = np.flatnonzero(keep)
-    lists = [nbr[start[i]:start[i] + count[i]] for i in rows]
-    lists = [new_index[x[keep[x]]] for x in lists]
-    c = np.array([x.size for x in lists], dtype=np.int64)
-    s = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.int64) if c.size else c
-    n = np.concatenate(lists).astype(np.int64) if c.sum() else np.zeros(0, np.int64)
-    return s, c, n
+    start, count, nbr = (np.ascontiguousarray(a, dtype=np.int64) for a in csr)
+    return sk.restrict_csr(start, count, nbr, np.ascontiguousarray(keep, dtype=np.bool_))
+
+
+def settle_neighbour_lists(solver) -> None:
+    """Restrict the stepper's stored neighbour lists to the particles that are left
+    (after :func:`drop_particles`); a no-op when nothing was dropped."""
+    if solver.nbrs_keep is not None and solver.stepper.nbrs is not None:
+        solver.stepper.nbrs = remap_csr(solver.stepper.nbrs, solver.nbrs_keep)
+    solver.nbrs_keep = None
 
 
 def drop_particles(solver, rows) -> None:
     """Remove the gas particles ``rows`` from every per-particle array of the solver.
 
     Valid at any substep boundary: the block bins of the others are untouched; the
-    stepper's stored neighbour lists are restricted to the kept particles and the tree
-    layout of the open top-level step is rebuilt on them.
+    tree layout of the open top-level step is rebuilt on the kept particles.  The
+    stepper's stored neighbour lists (read only when a top-level step opens) are
+    restricted to them later, once, by :func:`settle_neighbour_lists`.
     """
     from .tree import build_tree
 
@@ -341,7 +340,12 @@ def drop_particles(solver, rows) -> None:
     stp = solver.stepper
     stp.dt_req = np.ascontiguousarray(stp.dt_req[keep])
     if stp.nbrs is not None:
-        stp.nbrs = remap_csr(stp.nbrs, keep)
+        pending = solver.nbrs_keep
+        if pending is None:
+            pending = np.ones(stp.nbrs[1].size, dtype=bool)
+        rows = np.flatnonzero(pending)
+        pending[rows[~keep]] = False
+        solver.nbrs_keep = pending
     solver.table = np.ascontiguousarray(solver.table[keep])
     solver.n = int(keep.sum())
     if solver.layout is not None:

@@ -242,3 +242,33 @@ def test_bb93_sinks_runs_past_the_guard(tmp_path):
 def test_sinks_off_runs_no_sink_code():
     s = build_solver(load_case("bb93", ["sph.n_particles=200", "sph.n_neigh=50"]))
     assert s.sink is None and s.sinks().n == 0
+
+
+def test_neighbour_lists_restricted_to_the_kept_particles():
+    """Accreted particles leave the stepper's stored neighbour lists (sph.sinks.remap_csr)
+    exactly as a list-by-list filter and renumbering would."""
+    from sph.sinks import remap_csr
+
+    rng = np.random.default_rng(1)
+    n = 60
+    lists = [rng.choice(n, rng.integers(0, 8), replace=False) for _ in range(n)]
+    count = np.array([len(x) for x in lists])
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    keep = rng.random(n) > 0.3
+    s, c, nbr = remap_csr((start, count, np.concatenate(lists).astype(np.int64)), keep)
+    new = np.cumsum(keep) - 1
+    want = [new[x[keep[x]]] for i, x in enumerate(lists) if keep[i]]
+    assert len(c) == keep.sum()
+    assert all(np.array_equal(nbr[s[k]:s[k] + c[k]], want[k]) for k in range(len(want)))
+
+
+def test_h_at_the_floor_passes_the_smoothing_length_test():
+    """With h at sph.h_min the default accretion radius is exactly 2 h_min: the test
+    h <= r_acc / 2 must let such a particle through (it is decided by the others)."""
+    s = _clump(0.3)
+    i = int(np.argmin(np.linalg.norm(s.state.pos, axis=1)))
+    r_acc = 2.0 * s.h[i]
+    rows = within(s.state.pos, s.state.pos[i], r_acc)
+    chk = creation_check(i, rows, s.state.pos, -0.1 * s.state.pos, s.state.acc, s.mass, s.h,
+                         s.rho, s.omega, s.eos, r_acc)
+    assert chk.reason != "h"
