@@ -30,6 +30,7 @@ import numpy as np
 
 from cases.derived import rho0
 from cases.eos import EosParams, eos_params
+from cases.errors import UserError
 from cases.geometry import level_geometries
 from cases.ic_grid import make_grid_levels
 from cases.solver import NumericalFailure, Solver
@@ -47,6 +48,7 @@ from .levels import (
     levels_from_fields,
 )
 from .operators import boundary_fluxes, reflux, restrict, source_step, sweep_order, transport_sweep
+from .sinks import GridSinks
 from .timestep import inverse_time_step
 
 log = logging.getLogger("sphgrid.grid")
@@ -93,7 +95,7 @@ class GridSimulation(Solver):
                  boundaries=(("outflow", "outflow"),) * 3, gravity: Gravity | None = None,
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
                  gravity_stats: Callable[[], dict] | None = None,
-                 time_refinement: str = "global"):
+                 time_refinement: str = "global", sinks: GridSinks | None = None):
         self.levels = levels
         self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
@@ -110,6 +112,10 @@ class GridSimulation(Solver):
         if time_refinement not in ("global", "subcycle"):
             raise ValueError(f"time_refinement = {time_refinement!r}: global | subcycle")
         self.time_refinement = time_refinement
+        if sinks is not None and time_refinement == "subcycle" and len(levels) > 1:
+            raise UserError("sinks are not supported with grid.time_refinement = 'subcycle' "
+                            "(the sinks move with the global step): use 'global'")
+        self.sink_system = sinks  # grid.sinks.GridSinks or None (no sink code runs)
         self.subcycler = None  # grid.subcycle.Subcycler, built at the first step
         self.t = 0.0
         self.steps = 0
@@ -135,8 +141,10 @@ class GridSimulation(Solver):
         if self.gravity is None:
             return
         try:
-            phis = self.gravity([np.ascontiguousarray(lev.active("rho"))
-                                 for lev in self.levels])
+            rhos = [np.ascontiguousarray(lev.active("rho")) for lev in self.levels]
+            if self.sink_system is not None:
+                rhos = self.sink_system.deposit(self.levels, rhos)
+            phis = self.gravity(rhos)
         except PoissonError as exc:
             where, _, detail = str(exc).partition(": ")
             raise NumericalFailure("Poisson solve", where, self.t, self.steps, detail) from None
@@ -152,7 +160,11 @@ class GridSimulation(Solver):
             lo, hi = lev.bounds()
             inv = max(inv, inverse_time_step(lev.rho, lev.vx, lev.vy, lev.vz, lev.phi, self.eos,
                                              heat, self.viscosity, lev.dx, lo, hi))
-        return self.courant / inv if inv > 0 else math.inf
+        dt = self.courant / inv if inv > 0 else math.inf
+        if self.sink_system is not None:
+            inv_sinks = self.sink_system.inverse_time_step(self.levels)
+            dt = min(dt, 1.0 / inv_sinks) if inv_sinks > 0 else dt
+        return dt
 
     def step(self, t_stop: float) -> int:
         """Advance all levels by one global step, never beyond ``t_stop`` [s].
@@ -170,6 +182,8 @@ class GridSimulation(Solver):
         t1 = time.perf_counter()
         for lev, heat in zip(self.levels, self.heat):
             source_step(lev, dt, self.eos, heat, self.viscosity)
+        if self.sink_system is not None:
+            self.sink_system.kick_drift(self.levels, dt, self.t + dt, self.steps + 1)
         t2 = time.perf_counter()
         for m, axis in enumerate(sweep_order(self.steps)):
             # the source step changed only velocities: the density ghosts are still valid
@@ -188,6 +202,8 @@ class GridSimulation(Solver):
         self.dt = dt
         self.steps += 1
         t3 = time.perf_counter()
+        if self.sink_system is not None:
+            self._sink_accretion_and_creation()
         self._solve_gravity()
         tm = self.timing
         tm["time_step_seconds"] += t1 - t0
@@ -198,6 +214,18 @@ class GridSimulation(Solver):
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
+
+    def _sink_accretion_and_creation(self) -> None:
+        """Accretion onto the sinks, then new sinks (grid.sinks); the parents are
+        re-restricted when gas was removed from the finest level."""
+        changed = self.sink_system.accrete_all(self.levels)
+        for message in self.sink_system.create(self.levels, self.eos,
+                                               self.heat[self.sink_system.finest], self.t):
+            self._report(message)
+            changed = True
+        if changed:
+            restrict(self.levels)
+            fill_ghosts(self.levels, self.boundaries)
 
     def _subcycled_step(self, t_stop: float) -> int:
         """One base-level step with every finer level subcycled (grid.subcycle)."""
@@ -328,6 +356,8 @@ class GridSimulation(Solver):
         if self.poisson is not None:
             for k, x in enumerate(self.poisson.warm_start_state()):
                 out[f"poisson_x_{k}"] = x
+        if self.sink_system is not None:
+            out.update(self.sink_system.checkpoint_state())
         return out
 
     def restore_state(self, state: dict[str, Any]) -> None:
@@ -352,6 +382,8 @@ class GridSimulation(Solver):
         if self.poisson is not None:
             self.poisson.restore_warm_start(
                 [state[f"poisson_x_{k}"] for k in range(len(self.levels))])
+        if self.sink_system is not None:
+            self.sink_system.restore_state(state)
 
     def _log_gravity_stats(self) -> None:
         if self.gravity_stats is None or self.log_sink is None:
@@ -384,6 +416,10 @@ class GridSimulation(Solver):
         d["mass_outflow"] = self.mass_outflow
         d["cfl_dt"] = self.dt
         self._rho_max = d["rho_max"]
+        if self.sink_system is not None:  # mass and l_z: gas and sinks
+            tot = self.sink_system.totals()
+            d["mass"] += tot["mass"]
+            d["l_z"] += tot["l_z"]
         return d
 
     def progress(self) -> dict[str, Any]:
