@@ -33,6 +33,7 @@ from cases.eos import EosParams, eos_params
 from cases.errors import UserError
 from cases.geometry import level_geometries
 from cases.ic_grid import make_grid_levels
+from cases.sinks import SinkState, sink_params
 from cases.solver import NumericalFailure, Solver
 from cases.spec import CaseSpec
 from cases.units import G
@@ -407,7 +408,11 @@ class GridSimulation(Solver):
         return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].n[0],
                 "finest_dx": self.levels[-1].dx, "heating": int(self.heating),
                 "heating_eta": self.heating_eta, "viscosity": self.viscosity,
-                "time_refinement": self.time_refinement}
+                "time_refinement": self.time_refinement,
+                **({} if self.sink_system is None else
+                   {"sink_threshold": self.sink_system.rho_thr,
+                    "sink_accretion_radius": self.sink_system.accretion_cells
+                    * self.levels[-1].dx, "sink_softening": self.sink_system.softening})}
 
     def diagnostics(self) -> dict[str, float]:
         """Every series variable (cgs) plus per-level masses, Jeans numbers and outflow."""
@@ -440,6 +445,12 @@ class GridSimulation(Solver):
             if its:
                 out["ksp_its"] = "/".join(its)
         return out
+
+    def sinks(self) -> SinkState:
+        """The sink particles now (grid.sinks; empty when sinks are off)."""
+        if self.sink_system is None:
+            return SinkState.empty()
+        return self.sink_system.state()
 
     def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
         """HDF5 snapshot (grid.snapshot)."""
@@ -475,12 +486,17 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
     z_lower = "reflect" if g.mirror_z else "outflow"
     poisson, stats = _make_gravity(spec, petsc_options) if gravity else (None, None)
     solve = poisson.solve if poisson is not None else None
+    sinks = None
+    params = sink_params(spec)
+    if params.enabled:
+        sinks = GridSinks.from_params(params, levels, eos_params(spec).cs2, g.heating_eta, G,
+                                      g.mirror_z)
     sim = GridSimulation(
         levels, eos_params(spec), courant=g.courant, viscosity=g.viscosity,
         heating=g.heating, heating_eta=g.heating_eta,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
         gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
-        time_refinement=g.time_refinement)
+        time_refinement=g.time_refinement, sinks=sinks)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

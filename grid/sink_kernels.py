@@ -1,14 +1,15 @@
 """Sink-particle kernels of the grid solver: pure functions on arrays (docs/grid.md, 'Sinks').
 
-Cloud-in-cell (CIC) assignment of sink masses to a level's density and the CIC
-interpolation of the cell-centred potential gradient back to a sink, the creation
+The assignment of sink masses to a level's density over a spherical M4-spline cloud of
+the softening radius, the interpolation of the cell-centred potential gradient back to a
+sink with the same weights, the creation
 tests of Federrath et al. (2010, ApJ 713, 269, Sect. 2.2) on the cells of one level,
 and the accretion of the gas above the threshold density inside a sink's accretion
 radius (their Sect. 2.3).  Arrays are the ghosted level fields of :mod:`grid.levels`
 (``ng`` ghost layers, ZEUS staggering: ``vx[i, j, k]`` on the lower x-face of cell
 ``i``) unless stated otherwise; everything is cgs.
 
-Using the same CIC weights for the assignment and the interpolation, with the
+Using the same weights for the assignment and the interpolation, with the
 antisymmetric centred difference of the potential, makes the force of a sink on itself
 vanish and the sink-gas forces pairwise opposite on a uniform mesh (Hockney & Eastwood
 1988, Sect. 5-6): this is why the gradient is taken at cell centres.
@@ -23,17 +24,57 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _cic_base(x, origin, dx):
-    """Index of the lower of the two cells whose centres bracket x, and the weight of
-    the upper one (active-cell indices: centre of cell i at origin + (i + 1/2) dx)."""
-    s = (x - origin) / dx - 0.5
-    i0 = math.floor(s)
-    return int(i0), s - i0
+def spline_weight(r, h):
+    """Unnormalised M4 (cubic B-spline) weight of radius h: 1 - 6q^2 + 6q^3 for
+    q = r/h < 1/2, 2 (1 - q)^3 for 1/2 <= q < 1, 0 beyond."""
+    q = r / h
+    if q < 0.5:
+        return 1.0 - 6.0 * q * q + 6.0 * q * q * q
+    if q < 1.0:
+        return 2.0 * (1.0 - q) ** 3
+    return 0.0
 
 
 @njit(cache=True)
-def deposit_cic(rho, mass, pos, origin, dx, mirror):
-    """Add point masses to an active density array by cloud-in-cell assignment.
+def _cloud(pos, origin, dx, h, mirror):
+    """Active-cell indices (m, 3) and normalised weights (m,) of the spline cloud of radius
+    h around ``pos`` on a level with lower corner ``origin`` and cell size dx.  The weights
+    are normalised over every cell of the cloud, the mirror images below z = 0 included
+    (with ``mirror`` they are then left out), so that the stored cells carry exactly their
+    share of the mass."""
+    r = int(math.ceil(h / dx)) + 1
+    c = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        c[a] = int(math.floor((pos[a] - origin[a]) / dx))
+    m = (2 * r + 1) ** 3
+    idx = np.empty((m, 3), dtype=np.int64)
+    w = np.empty(m)
+    n = 0
+    total = 0.0
+    for a in range(-r, r + 1):
+        for b in range(-r, r + 1):
+            for d in range(-r, r + 1):
+                i, j, k = c[0] + a, c[1] + b, c[2] + d
+                x = origin[0] + (i + 0.5) * dx - pos[0]
+                y = origin[1] + (j + 0.5) * dx - pos[1]
+                z = origin[2] + (k + 0.5) * dx - pos[2]
+                wt = spline_weight(math.sqrt(x * x + y * y + z * z), h)
+                if wt <= 0.0:
+                    continue
+                total += wt
+                if mirror and k < 0:
+                    continue
+                idx[n, 0], idx[n, 1], idx[n, 2] = i, j, k
+                w[n] = wt
+                n += 1
+    return idx[:n], w[:n] / total
+
+
+@njit(cache=True)
+def deposit_spline(rho, mass, pos, origin, dx, h, mirror):
+    """Add sink masses to an active density array, each spread over the cells of its
+    spline cloud of radius h (:func:`_cloud`; the discrete weights sum to one, so the
+    mass is exact).
 
     Parameters
     ----------
@@ -45,8 +86,8 @@ def deposit_cic(rho, mass, pos, origin, dx, mirror):
         Sink positions [cm].
     origin : ndarray (3,)
         Lower corner of the level [cm].
-    dx : float
-        Cell size [cm].
+    dx, h : float
+        Cell size and cloud radius [cm].
     mirror : bool
         z = 0 is a mirror plane: the part of the cloud below it is the mirror image's
         and is dropped (the Neumann condition of the Poisson solve supplies it).
@@ -60,42 +101,35 @@ def deposit_cic(rho, mass, pos, origin, dx, mirror):
     inv_vol = 1.0 / (dx * dx * dx)
     lost = 0.0
     for s in range(mass.shape[0]):
-        i0, fx = _cic_base(pos[s, 0], origin[0], dx)
-        j0, fy = _cic_base(pos[s, 1], origin[1], dx)
-        k0, fz = _cic_base(pos[s, 2], origin[2], dx)
-        for a in range(2):
-            wx = fx if a else 1.0 - fx
-            for b in range(2):
-                wy = fy if b else 1.0 - fy
-                for c in range(2):
-                    wz = fz if c else 1.0 - fz
-                    i, j, k = i0 + a, j0 + b, k0 + c
-                    m = mass[s] * wx * wy * wz
-                    if mirror and k < 0:
-                        continue
-                    if 0 <= i < n0 and 0 <= j < n1 and 0 <= k < n2:
-                        rho[i, j, k] += m * inv_vol
-                    else:
-                        lost += m
+        idx, w = _cloud(pos[s], origin, dx, h, mirror)
+        for m in range(w.shape[0]):
+            i, j, k = idx[m, 0], idx[m, 1], idx[m, 2]
+            if 0 <= i < n0 and 0 <= j < n1 and 0 <= k < n2:
+                rho[i, j, k] += mass[s] * w[m] * inv_vol
+            else:
+                lost += mass[s] * w[m]
     return lost
 
 
 @njit(cache=True)
-def cic_acceleration(phi, pos, origin, dx, ng):
-    """-grad phi at each position: centred differences at cell centres, CIC-interpolated.
+def spline_acceleration(phi, pos, origin, dx, ng, h, mirror):
+    """-grad phi at each sink: centred differences at the cell centres of its spline
+    cloud, averaged with the deposit's weights (:func:`_cloud`).
 
     Parameters
     ----------
     phi : ndarray
-        Ghosted potential of the level [erg/g] (ghosts filled: one layer is read).
+        Ghosted potential of the level [erg/g] (one ghost layer is read).
     pos : ndarray (n, 3)
-        Positions [cm], at least one cell inside the active region.
+        Positions [cm], the cloud inside the active region.
     origin : ndarray (3,)
         Lower corner of the level's active cells [cm].
-    dx : float
-        Cell size [cm].
+    dx, h : float
+        Cell size and cloud radius [cm].
     ng : int
         Ghost layers of ``phi``.
+    mirror : bool
+        Only the cells above z = 0 are used (the images give the same x, y components).
 
     Returns
     -------
@@ -106,19 +140,14 @@ def cic_acceleration(phi, pos, origin, dx, ng):
     out = np.zeros((n, 3))
     f = 0.5 / dx
     for s in range(n):
-        i0, fx = _cic_base(pos[s, 0], origin[0], dx)
-        j0, fy = _cic_base(pos[s, 1], origin[1], dx)
-        k0, fz = _cic_base(pos[s, 2], origin[2], dx)
-        for a in range(2):
-            wx = fx if a else 1.0 - fx
-            for b in range(2):
-                wy = fy if b else 1.0 - fy
-                for c in range(2):
-                    w = wx * wy * (fz if c else 1.0 - fz)
-                    i, j, k = i0 + a + ng, j0 + b + ng, k0 + c + ng
-                    out[s, 0] -= w * f * (phi[i + 1, j, k] - phi[i - 1, j, k])
-                    out[s, 1] -= w * f * (phi[i, j + 1, k] - phi[i, j - 1, k])
-                    out[s, 2] -= w * f * (phi[i, j, k + 1] - phi[i, j, k - 1])
+        idx, w = _cloud(pos[s], origin, dx, h, mirror)
+        norm = w.sum()
+        for m in range(w.shape[0]):
+            i, j, k = idx[m, 0] + ng, idx[m, 1] + ng, idx[m, 2] + ng
+            wm = w[m] / norm
+            out[s, 0] -= wm * f * (phi[i + 1, j, k] - phi[i - 1, j, k])
+            out[s, 1] -= wm * f * (phi[i, j + 1, k] - phi[i, j - 1, k])
+            out[s, 2] -= wm * f * (phi[i, j, k + 1] - phi[i, j, k - 1])
     return out
 
 

@@ -3,11 +3,12 @@
 :class:`GridSinks` holds the sinks (cgs arrays) and runs their part of a global step on
 the finest level of the hierarchy (docs/grid.md, 'Sinks'):
 
-* gravity: the sink masses are assigned to every level's density by cloud-in-cell before
-  the Poisson solve (:meth:`GridSinks.deposit`), so the gas feels the sinks through the
-  potential; a sink is accelerated by the CIC-interpolated, centred potential gradient of
-  the finest level (:func:`grid.sink_kernels.cic_acceleration`), which contains the gas,
-  the other sinks and (exactly cancelling on a uniform mesh) no self-force;
+* gravity: each sink's mass is spread over an M4-spline cloud of the softening radius on
+  every level's density before the Poisson solve (:meth:`GridSinks.deposit`), so the gas
+  feels the sinks through the potential (softened inside that radius, Newtonian outside);
+  a sink is accelerated by the centred potential gradient of the finest level averaged
+  with the same weights (:func:`grid.sink_kernels.spline_acceleration`), which holds the
+  gas, the other sinks and (cancelling exactly on a uniform mesh) no self-force;
 * motion: kick then drift with the gas's step, the step limited to ``CELL_FRACTION`` of
   a finest cell (:meth:`GridSinks.inverse_time_step`); a sink whose accretion region
   would leave the finest level stops the run (:class:`cases.solver.NumericalFailure`);
@@ -31,23 +32,28 @@ from typing import Any
 
 import numpy as np
 
+from cases.sinks import SinkParams, SinkState
 from cases.solver import NumericalFailure
 
 from .heating import effective_pressure
 from .levels import Level
 from .sink_kernels import (
     accrete,
-    cic_acceleration,
     creation_candidates,
-    deposit_cic,
+    deposit_spline,
     pair_potential_energy,
+    spline_acceleration,
 )
 
 #: Largest distance a sink moves in one step, in finest-level cells.
 CELL_FRACTION = 0.25
 
-#: The arrays of a sink set, name -> trailing shape (the checkpoint layout).
+#: The arrays of a sink set, name -> trailing shape (cases.sinks.SinkState's layout).
 ARRAYS = {"ids": (), "mass": (), "pos": (3,), "vel": (3,), "spin": (3,), "t_form": ()}
+
+#: Smallest spline-cloud radius on a level, in its cells (a cloud narrower than two cells
+#: is no longer round on the mesh).
+MIN_CLOUD_CELLS = 2.0
 
 
 def jeans_density(cs2: float, dx: float, eta: float, g_const: float) -> float:
@@ -70,14 +76,17 @@ class GridSinks:
         Creation and accretion threshold density [g/cm^3].
     accretion_cells : float
         Accretion radius in finest-level cells.
+    softening : float
+        Radius [cm] of the spline cloud the sink mass is spread over (at least
+        ``MIN_CLOUD_CELLS`` cells of each level).
     g_const : float
         Gravitational constant (cgs).
     mirror : bool
         z = 0 is a mirror plane (sinks on the plane).
     """
 
-    def __init__(self, finest: int, rho_thr: float, accretion_cells: float, g_const: float,
-                 mirror: bool):
+    def __init__(self, finest: int, rho_thr: float, accretion_cells: float, softening: float,
+                 g_const: float, mirror: bool):
         if not rho_thr > 0.0:
             raise ValueError(f"sink threshold density must be positive, got {rho_thr}")
         if not accretion_cells >= 1.0:
@@ -85,6 +94,7 @@ class GridSinks:
         self.finest = finest
         self.rho_thr = float(rho_thr)
         self.accretion_cells = float(accretion_cells)
+        self.softening = float(softening)
         self.g_const = g_const
         self.mirror = mirror
         self.next_id = 0
@@ -96,6 +106,23 @@ class GridSinks:
         self.t_form = np.zeros(0)
         self.accreted = 0.0  # gas mass moved into sinks so far [g]
         self._skipped_off_plane = False
+
+    @classmethod
+    def from_params(cls, params: SinkParams, levels: list[Level], cs2: float, eta: float,
+                    g_const: float, mirror: bool) -> GridSinks:
+        """The sinks of a case: threshold ``params.creation_density`` of the Truelove
+        density of the finest level (:func:`jeans_density` with eta = grid.heating_eta),
+        accretion radius ``params.accretion_cells`` finest cells, softening
+        ``params.softening_radius`` of that radius."""
+        dx = levels[-1].dx
+        rho_thr = params.creation_density(jeans_density(cs2, dx, eta, g_const))
+        r_acc = params.accretion_cells * dx
+        return cls(len(levels) - 1, rho_thr, params.accretion_cells,
+                   params.softening_radius(r_acc), g_const, mirror)
+
+    def cloud_radius(self, lev: Level) -> float:
+        """Radius [cm] of the spline cloud of a sink on level ``lev``."""
+        return max(self.softening, MIN_CLOUD_CELLS * lev.dx)
 
     # --- bookkeeping ----------------------------------------------------------------------
     @property
@@ -126,17 +153,21 @@ class GridSinks:
             setattr(self, name, np.array(a.reshape((-1, *tail))))
         self.next_id = (int(self.ids.max()) + 1 if self.n else 0) if next_id is None else next_id
 
+    def state(self) -> SinkState:
+        """The sinks as a :class:`cases.sinks.SinkState` (copies, cgs)."""
+        return SinkState(**self.arrays(), next_id=self.next_id)
+
     def checkpoint_state(self) -> dict[str, Any]:
-        """Everything a resumed run needs (arrays, next id, accreted mass)."""
-        out: dict[str, Any] = {f"sinks_{k}": v for k, v in self.arrays().items()}
-        out["sinks_next_id"] = self.next_id
+        """Everything a resumed run needs (SinkState.to_arrays, the accreted mass)."""
+        out = self.state().to_arrays()
         out["sinks_accreted"] = self.accreted
         return out
 
     def restore_state(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`checkpoint_state`."""
-        self.set_arrays({k: state[f"sinks_{k}"] for k in ARRAYS}, int(state["sinks_next_id"]))
-        self.accreted = float(state["sinks_accreted"])
+        st = SinkState.from_arrays(state)
+        self.set_arrays({k: getattr(st, k) for k in ARRAYS}, st.next_id)
+        self.accreted = float(state.get("sinks_accreted", 0.0))
 
     def totals(self) -> dict[str, float]:
         """Mass [g], momentum [g cm/s] and angular momentum about the origin (orbital +
@@ -150,14 +181,15 @@ class GridSinks:
 
     # --- gravity and motion ---------------------------------------------------------------
     def deposit(self, levels: list[Level], rho_levels: list[np.ndarray]) -> list[np.ndarray]:
-        """Copies of the active densities with the sink masses added by CIC on every level."""
+        """Copies of the active densities with the sink masses spread over their spline
+        clouds (radius :meth:`cloud_radius`) on every level."""
         if not self.n:
             return rho_levels
         out = []
         for k, (lev, rho) in enumerate(zip(levels, rho_levels)):
             rho = np.array(rho)
-            lost = deposit_cic(rho, self.mass, self.pos, np.array(lev.geometry.origin),
-                               lev.dx, self.mirror)
+            lost = deposit_spline(rho, self.mass, self.pos, np.array(lev.geometry.origin),
+                                  lev.dx, self.cloud_radius(lev), self.mirror)
             if lost > 0.0 and k == self.finest:
                 raise RuntimeError("a sink's mass fell outside the finest level")
             out.append(rho)
@@ -175,7 +207,8 @@ class GridSinks:
         return max(v / d, math.sqrt(0.5 * a / d))
 
     def _acceleration(self, lev: Level) -> np.ndarray:
-        acc = cic_acceleration(lev.phi, self.pos, np.array(lev.geometry.origin), lev.dx, lev.ng)
+        acc = spline_acceleration(lev.phi, self.pos, np.array(lev.geometry.origin), lev.dx,
+                                  lev.ng, self.cloud_radius(lev), self.mirror)
         if self.mirror:
             acc[:, 2] = 0.0
         return acc
@@ -190,11 +223,11 @@ class GridSinks:
         self.check_inside(levels, t, steps)
 
     def check_inside(self, levels: list[Level], t: float, steps: int) -> None:
-        """Raise NumericalFailure for a sink whose accretion region (plus the one cell of
-        its CIC cloud) is no longer inside the finest level."""
+        """Raise NumericalFailure for a sink whose accretion region or spline cloud (plus
+        the cells the potential gradient reads) is no longer inside the finest level."""
         lev = levels[self.finest]
         geo = lev.geometry
-        margin = (self.accretion_cells + 1.0) * lev.dx
+        margin = self.margin(lev)
         for s in range(self.n):
             x = self.pos[s]
             for a in range(3):
@@ -203,10 +236,15 @@ class GridSinks:
                     raise NumericalFailure(
                         "sink", f"sink {int(self.ids[s])} at x = ({x[0]:.3e}, {x[1]:.3e}, "
                         f"{x[2]:.3e}) cm", t, steps,
-                        f"its accretion region (r_acc + dx = {margin:.3e} cm) leaves level "
+                        f"its accretion region or cloud ({margin:.3e} cm) leaves level "
                         f"{self.finest}, the finest level, whose cells span "
                         f"{geo.origin} .. {geo.upper} cm; sinks must stay on the finest "
                         "level (a larger subgrid or fewer levels keep it there)")
+
+    def margin(self, lev: Level) -> float:
+        """Distance [cm] a sink keeps from the edges of the finest level: its accretion
+        radius or cloud radius, whichever is larger, plus two cells."""
+        return max(self.accretion_cells * lev.dx, self.cloud_radius(lev)) + 2.0 * lev.dx
 
     # --- accretion and creation -----------------------------------------------------------
     def _apply(self, s: int, sums: np.ndarray) -> None:
@@ -245,7 +283,7 @@ class GridSinks:
         one message per new sink (and one, once, for candidates off the mirror plane)."""
         lev = levels[self.finest]
         r_cells = self.accretion_cells
-        margin = int(math.ceil(r_cells)) + 1
+        margin = int(math.ceil(self.margin(lev) / lev.dx))
         lo, hi = lev.bounds()
         lo = lo + margin
         hi = hi - margin
