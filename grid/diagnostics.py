@@ -40,8 +40,8 @@ def cell_velocities(lev: Level) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def thermal_energy_sum(rho, weights, eos):
-    """sum over cells of w rho u(rho) [erg per cm^3 of cell volume]."""
+def _thermal_energy_rows(rho, weights, eos):
+    """Per x-row sums of w rho u(rho), shape (nx,) [erg per cm^3 of cell volume]."""
     n0, n1, n2 = rho.shape
     part = np.zeros(n0)
     for i in prange(n0):
@@ -51,7 +51,14 @@ def thermal_energy_sum(rho, weights, eos):
                 r = rho[i, j, k]
                 s += weights[i, j, k] * r * internal_energy(r, eos)
         part[i] = s
-    return part.sum()
+    return part
+
+
+def thermal_energy_sum(rho, weights, eos):
+    """sum over cells of w rho u(rho) [erg per cm^3 of cell volume].  The rows are summed
+    outside the parallel kernel: a reduction inside it depends on the thread count, which
+    the solver changes between steps, and a resumed run must give the same bits."""
+    return float(_thermal_energy_rows(rho, weights, eos).sum())
 
 
 def centre_density(lev: Level, mirror: bool) -> float:

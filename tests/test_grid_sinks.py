@@ -330,3 +330,27 @@ def test_no_sink_code_without_sinks():
     """A case without [sinks] builds no sink system and reports no sinks."""
     sim = build_solver(load_case("uniform_collapse", SMALL[:5]))
     assert sim.sink_system is None and sim.sinks().n == 0
+
+
+def test_run_loop_stop_and_resume_with_sinks_is_bitwise_identical(tmp_path):
+    """Through the run loop (run_case): a run stopped at 0.72 t_ff, after its sink formed,
+    and resumed from its checkpoint to 0.80 t_ff writes the same series.nc, sink
+    variables included, as the uninterrupted run."""
+    import xarray as xr
+
+    from cases import registry
+    from runner.session import run_case
+
+    out = ["output.every=0.02", "output.snapshot_every=0.2", "output.checkpoint_every_tff=0.04"]
+    spec = load_case("uniform_collapse", [*SMALL, *out])
+    grid = registry.get("grid")
+    assert run_case(grid, spec, tmp_path / "full", until=0.80, quiet=True) == 0
+    assert run_case(grid, spec, tmp_path / "part", until=0.72, quiet=True) == 0
+    assert run_case(grid, spec, tmp_path / "part", until=0.80, quiet=True, resume=True) == 0
+    with xr.open_dataset(tmp_path / "full" / "series.nc", engine="h5netcdf") as a, \
+            xr.open_dataset(tmp_path / "part" / "series.nc", engine="h5netcdf") as b:
+        assert int(a["n_sinks"].values[-1]) >= 1
+        assert a.sizes == b.sizes
+        for v in a.data_vars:
+            if v != "wall_s":
+                np.testing.assert_array_equal(a[v].values, b[v].values, err_msg=v)
