@@ -458,7 +458,8 @@ class GridSimulation(Solver):
 
         root = {"case": self.case, "solver": self.name, "resolution": self.resolution(),
                 "t": self.t, "units": "cgs", "mirror_z": int(self.mirror), **attrs}
-        write_snapshot(path, self.levels, root)
+        write_snapshot(path, self.levels, root,
+                       sinks=None if self.sink_system is None else self.sinks())
 
 
 def _make_gravity(spec: CaseSpec, petsc_options: str | None):

@@ -3,7 +3,9 @@
 Layout: root attributes (case, solver, resolution, t [s], units, ...), one group per
 level ``level_00``, ``level_01``, ... with attributes origin [cm] (3,), dx [cm], shape (3,)
 and datasets rho [g/cm^3], vx, vy, vz [cm/s] (face values, staggered: vx (nx+1, ny, nz)
-etc.) and phi [erg/g], all cgs.
+etc.) and phi [erg/g], all cgs; in runs with sinks a group ``Sinks`` with Coordinates
+(S, 3) cm, Velocities (S, 3) cm/s, Masses (S,) g, Spin (S, 3) g cm^2/s, FormationTime
+(S,) s and ParticleIDs (S,) (the sink ids of series.nc), as in the SPH snapshots.
 """
 
 from __future__ import annotations
@@ -28,8 +30,15 @@ def _face_array(lev: Level, name: str, axis: int) -> np.ndarray:
     return np.ascontiguousarray(getattr(lev, name)[tuple(sl)])
 
 
-def write_snapshot(path: str | Path, levels: list[Level], attrs: dict[str, Any]) -> None:
-    """Write every level's fields to ``path`` (written to a temporary name, then renamed)."""
+#: Datasets of the ``Sinks`` group (runs with sinks; the names and units of sph/snapshot.py).
+SINK_UNITS = {"Coordinates": "cm", "Velocities": "cm/s", "Masses": "g",
+              "Spin": "g cm^2/s", "FormationTime": "s", "ParticleIDs": "1"}
+
+
+def write_snapshot(path: str | Path, levels: list[Level], attrs: dict[str, Any],
+                   sinks=None) -> None:
+    """Write every level's fields to ``path`` (written to a temporary name, then renamed);
+    ``sinks`` (a cases.sinks.SinkState, runs with sinks) as the group ``Sinks``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     with h5py.File(tmp, "w") as f:
@@ -46,7 +55,25 @@ def write_snapshot(path: str | Path, levels: list[Level], attrs: dict[str, Any])
             for ax, name in enumerate(("vx", "vy", "vz")):
                 grp.create_dataset(name, data=_face_array(lev, name, ax))
             grp.create_dataset("phi", data=np.ascontiguousarray(lev.active("phi")))
+        if sinks is not None:
+            grp = f.create_group("Sinks")
+            data = {"Coordinates": sinks.pos, "Velocities": sinks.vel, "Masses": sinks.mass,
+                    "Spin": sinks.spin, "FormationTime": sinks.t_form,
+                    "ParticleIDs": sinks.ids}
+            for name, arr in data.items():
+                grp.create_dataset(name, data=arr).attrs["units"] = SINK_UNITS[name]
     tmp.replace(path)
+
+
+def read_sinks(path: str | Path) -> dict[str, np.ndarray]:
+    """The sinks of a snapshot: ids, pos [cm], vel [cm/s], mass [g] (empty without)."""
+    with h5py.File(path, "r") as f:
+        if "Sinks" not in f:
+            return {"ids": np.zeros(0, np.int64), "pos": np.zeros((0, 3)),
+                    "vel": np.zeros((0, 3)), "mass": np.zeros(0)}
+        g = f["Sinks"]
+        return {"ids": g["ParticleIDs"][...], "pos": g["Coordinates"][...],
+                "vel": g["Velocities"][...], "mass": g["Masses"][...]}
 
 
 def load_level(path: str | Path, index: int):
@@ -204,11 +231,12 @@ class GridSnapshots(SnapshotFormat):
 
     def total_mass(self, path) -> float:
         """Sum of rho dx^3 over the cells no finer level covers (times 2 with the
-        equatorial mirror) [g]."""
+        equatorial mirror) plus the sink masses [g]."""
         with h5py.File(path, "r") as f:
             mirror = bool(f.attrs.get("mirror_z", 0))
+            sinks = float(f["Sinks"]["Masses"][...].sum()) if "Sinks" in f else 0.0
         levels = read_levels(path)
         total = 0.0
         for lev, keep in zip(levels, _uncovered(levels)):
             total += float(lev["rho"][keep].sum()) * lev["dx"] ** 3
-        return total * (2.0 if mirror else 1.0)
+        return total * (2.0 if mirror else 1.0) + sinks

@@ -20,6 +20,7 @@ from grid import build_solver
 from grid.diagnostics import cell_velocities
 from grid.ghosts import fill_ghosts
 from grid.operators import restrict
+from grid.snapshot import GridSnapshots, read_sinks
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -79,10 +80,11 @@ def _sink_totals(sim):
 # --- conservation ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("mirror", [False, True], ids=["full", "mirror_z"])
-def test_sink_forming_run_conserves_mass(mirror):
+def test_sink_forming_run_conserves_mass(mirror, tmp_path):
     """Gas + sinks + outflow stays the initial mass to round-off (ROUND_OFF per sum over a
     level's cells) on a collapse that forms a sink which takes a sizeable mass: the
-    accretion moves mass, it never makes or loses any."""
+    accretion moves mass, it never makes or loses any.  The snapshot carries the sinks
+    and its total mass is the same total."""
     spec = load_case("uniform_collapse", SMALL)
     sim = _small(mirror)
     d0 = sim.diagnostics()
@@ -96,6 +98,11 @@ def test_sink_forming_run_conserves_mass(mirror):
     gas = sum((w * lev.active("rho")).sum() * lev.dx**3 for lev, w in zip(sim.levels, sim.weights))
     assert d["mass"] == pytest.approx(gas + sinks.total_mass, rel=ROUND_OFF)
     assert abs(d["mass"] + sim.mass_outflow - d0["mass"]) < ROUND_OFF * d0["mass"]
+    sim.write_snapshot(tmp_path / "s.h5", {"index": 0})
+    stored = read_sinks(tmp_path / "s.h5")
+    assert np.array_equal(stored["ids"], sinks.ids) and np.array_equal(stored["pos"], sinks.pos)
+    assert GridSnapshots().total_mass(tmp_path / "s.h5") == pytest.approx(d["mass"],
+                                                                         rel=ROUND_OFF)
     if mirror:  # sinks on the mirror plane, moving in it
         assert np.all(sinks.pos[:, 2] == 0.0) and np.all(sinks.vel[:, 2] == 0.0)
 
