@@ -219,16 +219,39 @@ def pair_potential_energy(pos, mass, g_const):
 
 
 @njit(cache=True)
-def accrete(rho, vx, vy, vz, origin, dx, ng, x_s, v_s, m_s, r_acc, rho_thr, g_const,
+def enclosed_mass(rho, origin, dx, ng, x_s, radius):
+    """Gas mass [g] of the active cells whose centres lie within ``radius`` of ``x_s``
+    (ghosted ``rho`` with ``ng`` layers; lower corner ``origin`` of the active cells)."""
+    n = (rho.shape[0] - 2 * ng, rho.shape[1] - 2 * ng, rho.shape[2] - 2 * ng)
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        lo[a] = max(0, int(math.floor((x_s[a] - radius - origin[a]) / dx)))
+        hi[a] = min(n[a], int(math.ceil((x_s[a] + radius - origin[a]) / dx)) + 1)
+    m = 0.0
+    for ia in range(lo[0], hi[0]):
+        x = origin[0] + (ia + 0.5) * dx - x_s[0]
+        for ja in range(lo[1], hi[1]):
+            y = origin[1] + (ja + 0.5) * dx - x_s[1]
+            for ka in range(lo[2], hi[2]):
+                z = origin[2] + (ka + 0.5) * dx - x_s[2]
+                if x * x + y * y + z * z <= radius * radius:
+                    m += rho[ia + ng, ja + ng, ka + ng]
+    return m * dx * dx * dx
+
+
+@njit(cache=True)
+def accrete(rho, vx, vy, vz, origin, dx, ng, x_s, v_s, m_bind, r_acc, rho_thr, g_const,
             check_bound):
     """Remove the gas above ``rho_thr`` within ``r_acc`` of one sink (Federrath et al.
     2010, Sect. 2.3) and return what it carried.
 
     A cell whose centre lies within r_acc of the sink gives its excess mass
-    dm = (rho - rho_thr) dx^3 when (``check_bound``) that mass is bound to the sink,
-    |u - v_s|^2 / 2 < G m_s / r, and falls towards it, (u - v_s).(x - x_s) < 0 (the
-    tests are skipped for the cell under the sink, r < dx / 2, and for a new sink,
-    whose whole control volume has passed the creation tests).  The face velocities
+    dm = (rho - rho_thr) dx^3 when (``check_bound``) that mass is bound to the sink and
+    the gas around it, |u - v_s|^2 / 2 < G m_bind / r, and falls towards it,
+    (u - v_s).(x - x_s) < 0 (the tests are skipped for the cell under the sink,
+    r < dx / 2, and for a new sink, whose whole control volume has passed the creation
+    tests).  The face velocities
     are kept: the gas momentum as the solver counts it (cell-centred velocity u, the
     mean of the two faces, times the cell's mass) loses dm u exactly.
 
@@ -240,8 +263,9 @@ def accrete(rho, vx, vy, vz, origin, dx, ng, x_s, v_s, m_s, r_acc, rho_thr, g_co
         Lower corner of the active cells [cm].
     x_s, v_s : ndarray (3,)
         Sink position [cm] and velocity [cm/s].
-    m_s, r_acc, rho_thr, g_const : float
-        Sink mass [g], accretion radius [cm], threshold [g/cm^3], G (cgs).
+    m_bind, r_acc, rho_thr, g_const : float
+        Mass the gas must be bound to [g] (the sink's plus the gas within r_acc, see
+        grid.sinks), accretion radius [cm], threshold [g/cm^3], G (cgs).
 
     Returns
     -------
@@ -277,7 +301,7 @@ def accrete(rho, vx, vy, vz, origin, dx, ng, x_s, v_s, m_s, r_acc, rho_thr, g_co
                 uz = 0.5 * (vz[i, j, k] + vz[i, j, k + 1])
                 if check_bound and r >= 0.5 * dx:
                     wx, wy, wz = ux - v_s[0], uy - v_s[1], uz - v_s[2]
-                    if 0.5 * (wx * wx + wy * wy + wz * wz) >= g_const * m_s / r:
+                    if 0.5 * (wx * wx + wy * wy + wz * wz) >= g_const * m_bind / r:
                         continue
                     if wx * rx + wy * ry + wz * rz >= 0.0:
                         continue

@@ -13,8 +13,9 @@ the finest level of the hierarchy (docs/grid.md, 'Sinks'):
   a finest cell (:meth:`GridSinks.inverse_time_step`); a sink whose accretion region
   would leave the finest level stops the run (:class:`cases.solver.NumericalFailure`);
 * accretion of the gas above the threshold within the accretion radius, bound to the sink
-  and falling towards it; mass, momentum and (orbital + spin) angular momentum are moved
-  from the gas to the sink exactly (the sink goes to the centre of mass);
+  and the gas around it and falling towards it; mass, momentum and (orbital + spin)
+  angular momentum are moved from the gas to the sink exactly (the sink goes to the
+  centre of mass);
 * creation in finest-level cells above the threshold with converging flow, a potential
   minimum within the accretion radius, a bound, Jeans-unstable control volume and no
   sink within the accretion radius.
@@ -41,6 +42,7 @@ from .sink_kernels import (
     accrete,
     creation_candidates,
     deposit_spline,
+    enclosed_mass,
     pair_potential_energy,
     spline_acceleration,
 )
@@ -265,10 +267,17 @@ class GridSinks:
         self.accreted += dm
 
     def _accrete_one(self, lev: Level, s: int, check_bound: bool) -> float:
-        sums = accrete(lev.rho, lev.vx, lev.vy, lev.vz, np.array(lev.geometry.origin),
-                       lev.dx, lev.ng, self.pos[s].copy(), self.vel[s].copy(),
-                       float(self.mass[s]), self.accretion_cells * lev.dx, self.rho_thr,
-                       self.g_const, check_bound)
+        origin = np.array(lev.geometry.origin)
+        x_s = self.pos[s].copy()
+        r_acc = self.accretion_cells * lev.dx
+        # bound to the sink and the gas around it: a new sink holds only the small excess
+        # above the threshold, and a test against its mass alone accretes nothing more
+        # (docs/grid.md, 'Sinks')
+        m_gas = enclosed_mass(lev.rho, origin, lev.dx, lev.ng, x_s, r_acc)
+        m_bind = float(self.mass[s]) + (2.0 if self.mirror else 1.0) * m_gas
+        sums = accrete(lev.rho, lev.vx, lev.vy, lev.vz, origin, lev.dx, lev.ng, x_s,
+                       self.vel[s].copy(), m_bind, r_acc, self.rho_thr, self.g_const,
+                       check_bound)
         self._apply(s, sums)
         return float(sums[0])
 
