@@ -1,29 +1,36 @@
 #!/usr/bin/env bash
 # One-step set-up of a development environment for sphgrid:
-#   1. BLAS/LAPACK headers from Debian (needed to build PETSc) when missing, and, as root,
+#   1. from Debian when missing: BLAS/LAPACK headers and MPICH (libmpich-dev, mpich: the MPI
+#      of PETSc, petsc4py and mpi4py, at the fixed path /usr/bin/mpicc), and, as root,
 #      slurm-wlm and munge (the single-node Slurm of tests/test_slurm_study.py);
 #   2. a virtual environment in .venv;
-#   3. PETSc and petsc4py built once into the wheel cache .cache/wheels;
+#   3. PETSc, petsc4py and mpi4py built once against that MPICH into the wheel cache
+#      .cache/wheels-mpich (docs/scaling.md says why the system MPICH);
 #   4. `pip install -e .[test,bench,slurm]` from that cache.
 # A second run finds everything in place and takes seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 PY=${PYTHON:-python3}
-WHEELS="$ROOT/.cache/wheels"
-# A second, per-user copy of the built PETSc wheels lets fresh clones on the same machine
-# skip the PETSc build; a fresh machine builds them.
-USER_WHEELS=${SPHGRID_WHEEL_CACHE:-$HOME/.cache/sphgrid/wheels}
+# The folder names say which MPI the wheels are built with: pip cannot tell a PETSc wheel
+# built with MPI from one of the same version built without (the older one-rank wheels in
+# .cache/wheels and ~/.cache/sphgrid/wheels are never looked at).
+WHEELS="$ROOT/.cache/wheels-mpich"
+# A second, per-user copy of the built wheels lets fresh clones on the same machine skip
+# the PETSc build; a fresh machine builds them.
+USER_WHEELS=${SPHGRID_WHEEL_CACHE:-$HOME/.cache/sphgrid/wheels-mpich}
 STAMP="$ROOT/.venv/.sphgrid-setup"
 PETSC_VERSION=${PETSC_VERSION:-3.26.1}
+MPI4PY_VERSION=${MPI4PY_VERSION:-4.1.2}
+MPICC=/usr/bin/mpicc
 
 need_pkgs=()
-for p in liblapack-dev libblas-dev; do
+for p in liblapack-dev libblas-dev libmpich-dev mpich; do
     dpkg -s "$p" >/dev/null 2>&1 || need_pkgs+=("$p")
 done
 if [ ${#need_pkgs[@]} -gt 0 ]; then
     if [ "$(id -u)" -ne 0 ]; then
-        echo "setup: PETSc needs the Debian packages ${need_pkgs[*]}; run as root:" >&2
+        echo "setup: PETSc (with MPI) needs the Debian packages ${need_pkgs[*]}; run as root:" >&2
         echo "  apt-get install -y ${need_pkgs[*]}" >&2
         exit 1
     fi
@@ -63,24 +70,30 @@ mkdir -p "$WHEELS"
 export PIP_FIND_LINKS="$WHEELS${PIP_FIND_LINKS:+ $PIP_FIND_LINKS}"
 "$VPY" -m pip install -q --upgrade pip setuptools wheel
 
-have_wheels() { ls "$1"/petsc-"$PETSC_VERSION"-*.whl "$1"/petsc4py-"$PETSC_VERSION"-*.whl >/dev/null 2>&1; }
+WHEEL_GLOBS=(petsc-"$PETSC_VERSION"-*.whl petsc4py-"$PETSC_VERSION"-*.whl mpi4py-"$MPI4PY_VERSION"-*.whl)
+have_wheels() { (cd "$1" 2>/dev/null && ls "${WHEEL_GLOBS[@]}" >/dev/null 2>&1); }
 if ! have_wheels "$WHEELS" && have_wheels "$USER_WHEELS"; then
-    cp "$USER_WHEELS"/petsc-"$PETSC_VERSION"-*.whl "$USER_WHEELS"/petsc4py-"$PETSC_VERSION"-*.whl "$WHEELS"/
+    (cd "$USER_WHEELS" && cp "${WHEEL_GLOBS[@]}" "$WHEELS"/)
 fi
 if ! have_wheels "$WHEELS"; then
-    echo "setup: building PETSc $PETSC_VERSION and petsc4py from source (5-15 minutes, once)"
-    # Optimised, no MPI compiler needed (one rank), no Fortran, system BLAS/LAPACK.
-    export PETSC_CONFIGURE_OPTIONS="--with-debugging=0 --with-mpi=0 --with-fc=0 \
-        COPTFLAGS=-O3 CXXOPTFLAGS=-O3 --with-shared-libraries=1"
+    echo "setup: building PETSc $PETSC_VERSION, petsc4py and mpi4py with MPICH (5-15 minutes, once)"
+    # Optimised, MPI from the system MPICH wrappers, no Fortran, system BLAS/LAPACK.
+    export PETSC_CONFIGURE_OPTIONS="--with-debugging=0 --with-cc=$MPICC --with-cxx=/usr/bin/mpicxx \
+        --with-fc=0 COPTFLAGS=-O3 CXXOPTFLAGS=-O3 --with-shared-libraries=1"
+    export MPICC
     "$VPY" -m pip install -q "numpy" "cython" "setuptools" "patchelf"
     export PATH="$ROOT/.venv/bin:$PATH"
-    "$VPY" -m pip wheel --no-build-isolation -w "$WHEELS" "petsc==$PETSC_VERSION"
-    "$VPY" -m pip install "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl
-    "$VPY" -m pip wheel --no-build-isolation --no-deps -w "$WHEELS" "petsc4py==$PETSC_VERSION"
-    mkdir -p "$USER_WHEELS" && cp "$WHEELS"/petsc*-"$PETSC_VERSION"-*.whl "$USER_WHEELS"/ || true
+    # --no-cache-dir: pip's own wheel cache may hold a same-version PETSc built without MPI
+    "$VPY" -m pip wheel --no-cache-dir --no-build-isolation --no-deps -w "$WHEELS" "petsc==$PETSC_VERSION"
+    "$VPY" -m pip install --no-cache-dir --force-reinstall --no-deps "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl
+    "$VPY" -m pip wheel --no-cache-dir --no-build-isolation --no-deps -w "$WHEELS" "petsc4py==$PETSC_VERSION"
+    "$VPY" -m pip wheel --no-cache-dir --no-binary mpi4py --no-deps -w "$WHEELS" "mpi4py==$MPI4PY_VERSION"
+    mkdir -p "$USER_WHEELS" && (cd "$WHEELS" && cp "${WHEEL_GLOBS[@]}" "$USER_WHEELS"/) || true
 fi
 
-"$VPY" -m pip install -q "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl "$WHEELS"/petsc4py-"$PETSC_VERSION"-*.whl
+"$VPY" -m pip install -q --no-cache-dir --no-deps --force-reinstall \
+    "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl "$WHEELS"/petsc4py-"$PETSC_VERSION"-*.whl \
+    "$WHEELS"/mpi4py-"$MPI4PY_VERSION"-*.whl
 "$VPY" -m pip install -q -e ".[test,bench,slurm,yt]"
 cat pyproject.toml tools/setup.sh | sha256sum | cut -d' ' -f1 > "$STAMP"
 echo "setup: done ($("$VPY" -c 'import petsc4py, numba, numpy; print("petsc4py", petsc4py.__version__, "numba", numba.__version__, "numpy", numpy.__version__)'))"
