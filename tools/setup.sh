@@ -77,10 +77,11 @@ if ! have_wheels "$WHEELS" && have_wheels "$USER_WHEELS"; then
 fi
 if ! have_wheels "$WHEELS"; then
     echo "setup: building PETSc $PETSC_VERSION, petsc4py and mpi4py with MPICH (5-15 minutes, once)"
-    # Optimised, MPI from the system MPICH wrappers, no Fortran, system BLAS/LAPACK.
-    export PETSC_CONFIGURE_OPTIONS="--with-debugging=0 --with-cc=$MPICC --with-cxx=/usr/bin/mpicxx \
-        --with-fc=0 COPTFLAGS=-O3 CXXOPTFLAGS=-O3 --with-shared-libraries=1"
-    export MPICC
+    # Optimised, MPI from the system MPICH wrappers (PETSc's setup.py takes them from
+    # MPICC/MPICXX), no Fortran, system BLAS/LAPACK.
+    export PETSC_CONFIGURE_OPTIONS="--with-debugging=0 --with-fc=0 \
+        COPTFLAGS=-O3 CXXOPTFLAGS=-O3 --with-shared-libraries=1"
+    export MPICC MPICXX=/usr/bin/mpicxx
     "$VPY" -m pip install -q "numpy" "cython" "setuptools" "patchelf"
     export PATH="$ROOT/.venv/bin:$PATH"
     # --no-cache-dir: pip's own wheel cache may hold a same-version PETSc built without MPI
