@@ -14,6 +14,7 @@ arrays either way.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +23,10 @@ from cases.geometry import LevelGeometry
 
 #: Ghost layers: the van Leer flux of the outermost updated ghost cell reaches 3 cells out.
 NG = 3
+
+#: Environment variable: "1" runs the distributed code path (grid.distributed) on one
+#: rank too, so that it can be checked against the single-rank step.
+FORCE_DISTRIBUTED = "SPHGRID_GRID_DISTRIBUTED"
 
 #: Field name -> axis along which it is face-centred (-1: cell-centred).
 STAGGER = {"rho": -1, "vx": 0, "vy": 1, "vz": 2, "phi": -1}
@@ -64,6 +69,8 @@ class Level:
     start: np.ndarray | None = None
     scratch: dict[str, np.ndarray] = field(default_factory=dict)
     store: DMDAFields | None = None
+    #: the owned box of this rank when the level is spread over several (grid.distributed)
+    layout: object | None = None
 
     def commit_density(self, rho_new: np.ndarray) -> np.ndarray:
         """Make ``rho_new`` the density; returns the array now free for scratch use.
@@ -83,8 +90,8 @@ class Level:
 
     @property
     def n(self) -> tuple[int, int, int]:
-        """Active cells per axis."""
-        return self.geometry.shape
+        """Active cells per axis (of this rank's block when the level is distributed)."""
+        return self.geometry.shape if self.layout is None else self.layout.shape
 
     @property
     def dx(self) -> float:
@@ -119,24 +126,34 @@ class DMDAFields:
     """
 
     def __init__(self, shape: tuple[int, int, int], ng: int, periodic=(False, False, False),
-                 names=tuple(STAGGER)):
+                 names=tuple(STAGGER), unit: int = 1):
         from petsc4py import PETSc
 
         bt = PETSc.DM.BoundaryType
         kinds = tuple(bt.PERIODIC if periodic[a] else bt.GHOSTED for a in (2, 1, 0))
+        comm = PETSc.COMM_WORLD
+        ownership = None
+        if comm.getSize() > 1:
+            ownership = _ownership(shape, kinds, ng, unit, comm)
         self.da = PETSc.DMDA().create(dim=3, dof=1, sizes=tuple(reversed(shape)),
                                       boundary_type=kinds, stencil_width=ng,
                                       stencil_type=PETSc.DMDA.StencilType.BOX,
-                                      comm=PETSc.COMM_WORLD)
-        self.shape = tuple(n + 2 * ng for n in shape)
+                                      ownership_ranges=ownership, comm=comm)
+        self.layout = None
+        local = tuple(shape)
+        if comm.getSize() > 1 or os.environ.get(FORCE_DISTRIBUTED) == "1":
+            from .distributed import layout_of
+
+            self.layout = layout_of(self.da, shape, ng)
+            local = self.layout.shape
+        self.shape = tuple(n + 2 * ng for n in local)
         self.local = {name: self.da.createLocalVec() for name in names}
         self.glob = self.da.createGlobalVec()
         self.arrays = {name: vec.getArray().reshape(self.shape) for name, vec in self.local.items()}
         # one rank and no periodic axis: the DMDA has no ghost to deliver, skip the copies
         self.needs_exchange = self.da.getComm().getSize() > 1 or any(periodic)
         if any(a.size != np.prod(self.shape) for a in self.arrays.values()):
-            raise RuntimeError("the DMDA local block is not the whole ghosted level "
-                               "(several ranks): not supported by the level kernels yet")
+            raise RuntimeError("the DMDA local block is not the owned block with its ghosts")
 
     def exchange(self, name: str) -> None:
         """Refresh the DMDA ghosts of ``name`` (neighbour ranks, periodic wrap)."""
@@ -145,6 +162,21 @@ class DMDAFields:
         vec = self.local[name]
         self.da.localToGlobal(vec, self.glob)
         self.da.globalToLocal(self.glob, vec)
+
+
+def _ownership(shape, kinds, ng: int, unit: int, comm):
+    """DMDA ownership ranges (DMDA axis order) with PETSc's split of the ranks over the
+    axes and every range a multiple of ``unit`` (grid.distributed.balanced_ranges)."""
+    from petsc4py import PETSc
+
+    from .distributed import balanced_ranges
+
+    probe = PETSc.DMDA().create(dim=3, dof=1, sizes=tuple(reversed(shape)),
+                                boundary_type=kinds, stencil_width=ng,
+                                stencil_type=PETSc.DMDA.StencilType.BOX, comm=comm)
+    procs = probe.getProcSizes()  # (z, y, x) in our naming
+    probe.destroy()
+    return tuple(balanced_ranges(int(shape[2 - d]), int(procs[d]), unit) for d in range(3))
 
 
 def _ghosted(active: np.ndarray, ng: int) -> np.ndarray:
@@ -185,13 +217,18 @@ def level_from_arrays(geo: LevelGeometry, rho: np.ndarray, vx: np.ndarray, vy: n
     fields_["phi"] = np.zeros_like(fields_["rho"])
     store = None
     if storage == "dmda":
-        store = DMDAFields(shape, ng, periodic)
+        unit = 1 if parent is None else int(round(parent.geometry.dx / geo.dx))
+        store = DMDAFields(shape, ng, periodic, unit=unit)
+        lay = store.layout
         for name, arr in fields_.items():
+            if lay is not None:  # this rank's block of the whole ghosted array
+                arr = arr[tuple(slice(a, b + 2 * ng) for a, b in zip(lay.lo, lay.hi))]
             store.arrays[name][...] = arr
         fields_ = dict(store.arrays)
     elif storage != "numpy":
         raise ValueError(f"storage = {storage!r}: numpy | dmda")
-    level = Level(geo, **fields_, scratch=pool.get(fields_["rho"].shape), store=store)
+    level = Level(geo, **fields_, scratch=pool.get(fields_["rho"].shape), store=store,
+                  layout=None if store is None else store.layout)
     if parent is not None:
         pg = parent.geometry
         ratio = int(round(pg.dx / geo.dx))

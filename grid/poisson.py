@@ -264,6 +264,9 @@ class LevelPoisson:
         self.x.set(0.0)
         self.setup_seconds = 0.0
         self._set_up = False
+        #: several ranks: potentials are returned whole on every rank (:meth:`whole`)
+        self.parallel = comm.getSize() > 1
+        self._to_all = None
 
     def _laplacian(self, box: _Box, da, comm):
         csr = laplacian_csr(np.asarray(box.shape, np.int64), np.asarray(box.lo, np.int64),
@@ -280,8 +283,12 @@ class LevelPoisson:
         ksp.setInitialGuessNonzero(True)
         pc = ksp.getPC()
         n_levels = len(self.level_shapes)
+        # several ranks: PETSc's own LU/Cholesky factor sequential matrices only, so the
+        # direct solves run redundantly (each rank factors the gathered matrix, LU)
+        direct = PETSc.PC.Type.REDUNDANT if comm.getSize() > 1 else None
         if n_levels == 1:
-            pc.setType(PETSc.PC.Type.SVD if self.periodic else PETSc.PC.Type.CHOLESKY)
+            pc.setType(PETSc.PC.Type.SVD if self.periodic else
+                       direct or PETSc.PC.Type.CHOLESKY)
         else:
             pc.setType(PETSc.PC.Type.MG)
             pc.setMGLevels(n_levels)
@@ -307,7 +314,8 @@ class LevelPoisson:
                 smoother.setTolerances(max_it=1)
             coarse = pc.getMGCoarseSolve()
             coarse.setType(PETSc.KSP.Type.PREONLY)
-            coarse.getPC().setType(PETSc.PC.Type.SVD if self.periodic else PETSc.PC.Type.LU)
+            coarse.getPC().setType(PETSc.PC.Type.SVD if self.periodic else
+                                   direct or PETSc.PC.Type.LU)
         # petsc4py has no PCMGSetGalerkin: the Galerkin default goes through the
         # options database, only for the duration of setFromOptions.
         opts = PETSc.Options()
@@ -323,10 +331,33 @@ class LevelPoisson:
                 opts.delValue(galerkin)
         return ksp
 
+    def whole(self, vec) -> np.ndarray:
+        """A global vector of this level as one (nx, ny, nz) array on every rank (natural
+        ordering, PETSc scatter to all)."""
+        if not self.parallel:
+            return vec.getArray(readonly=True).reshape(self.box.shape).copy()
+        if self._to_all is None:
+            natural = self.da.createNaturalVec()
+            scatter, seq = PETSc.Scatter.toAll(natural)
+            self._to_all = (natural, scatter, seq)
+        natural, scatter, seq = self._to_all
+        self.da.globalToNatural(vec, natural)
+        scatter.scatter(natural, seq, addv=PETSc.InsertMode.INSERT_VALUES,
+                        mode=PETSc.ScatterMode.FORWARD)
+        return seq.getArray(readonly=True).reshape(self.box.shape).copy()
+
+    def set_whole(self, vec, arr: np.ndarray) -> None:
+        """Set a global vector from a whole (nx, ny, nz) array (this rank's box of it)."""
+        lo, hi = self.box.lo, self.box.hi
+        vec.getArray()[:] = np.ascontiguousarray(arr[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]).ravel()
+
     def truncation_rtol(self, b_norm: float) -> float | None:
         """rtol that allows a residual of TRUNCATION_FRACTION times the truncation error
         estimated on the previous solution (None before the first solve)."""
-        prev = self.x.getArray(readonly=True).reshape(np.subtract(self.box.hi, self.box.lo))
+        if self.parallel:
+            prev = self.whole(self.x)
+        else:
+            prev = self.x.getArray(readonly=True).reshape(np.subtract(self.box.hi, self.box.lo))
         tau = float(truncation_norm(prev))
         if not (tau > 0.0 and b_norm > 0.0):
             return None
@@ -347,7 +378,8 @@ class LevelPoisson:
         Returns
         -------
         phi : numpy.ndarray (nx, ny, nz)
-            Potential [erg g^-1] on the owned box (the whole level on one rank).
+            Potential [erg g^-1] of the whole level (gathered on every rank when the
+            level is spread over several).
         stats : dict
             ksp_type, pc_type, iterations, residual (||b - A phi||_2),
             rel_residual (/ ||b||_2), converged_reason, seconds (this solve),
@@ -383,6 +415,8 @@ class LevelPoisson:
         }
         if reason < 0:
             raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
+        if self.parallel:
+            return self.whole(self.x), stats
         phi = self.x.getArray(readonly=True).reshape(np.subtract(hi, lo)).copy()
         return phi, stats
 
@@ -393,7 +427,7 @@ class LevelPoisson:
     def destroy(self) -> None:
         """Free the PETSc objects."""
         for obj in [self.ksp, self.x, self.b, *self._operators, *self._prolongations,
-                    *self._restrictions, *self._das]:
+                    *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
 
 
@@ -619,11 +653,16 @@ class NestedPoisson:
 
     def warm_start_state(self) -> list[np.ndarray]:
         """The initial guesses of the next solve (one array per level), for checkpoints."""
+        if any(lev.parallel for lev in self.levels):  # whole arrays, as on one rank
+            return [lev.whole(lev.x).ravel() for lev in self.levels]
         return [lev.x.getArray(readonly=True).copy() for lev in self.levels]
 
     def restore_warm_start(self, arrays: list[np.ndarray]) -> None:
         """Set the initial guesses of the next solve (from :meth:`warm_start_state`)."""
         for lev, arr in zip(self.levels, arrays):
+            if lev.parallel:
+                lev.set_whole(lev.x, np.asarray(arr, dtype=np.float64).reshape(lev.box.shape))
+                continue
             lev.x.setArray(np.ascontiguousarray(arr, dtype=np.float64))
 
     def close(self) -> None:

@@ -30,6 +30,7 @@ import numpy as np
 
 from cases.derived import rho0
 from cases.eos import EosParams, eos_params
+from cases.errors import UserError
 from cases.geometry import level_geometries
 from cases.ic_grid import make_grid_levels
 from cases.solver import NumericalFailure, Solver
@@ -87,6 +88,8 @@ class GridSimulation(Solver):
     name = "grid"
     unit = "cells"
     supports_checkpoints = True
+    #: runs on several MPI ranks (mpiexec), its levels spread over them (grid.distributed)
+    supports_ranks = True
 
     def __init__(self, levels: list[Level], eos: np.ndarray, *, courant: float = 0.5,
                  viscosity: float = 0.1, heating: bool = False, heating_eta: float = 0.5,
@@ -117,7 +120,17 @@ class GridSimulation(Solver):
         self.mass_outflow = 0.0
         self._rho_max = 0.0
         self.heat = [heating_params(heating, lev.dx, heating_eta, g_const) for lev in levels]
-        self.weights = coverage_weights(levels, self.mirror)
+        self.dist = None  # grid.distributed.Distributed when the levels span several ranks
+        if levels[0].layout is not None:
+            from .distributed import Distributed, coverage_weights_local
+
+            if time_refinement == "subcycle" and len(levels) > 1:
+                raise UserError("grid.time_refinement = 'subcycle' runs on one MPI rank "
+                                "only; use 'global' with several ranks")
+            self.dist = Distributed(levels, self.boundaries)
+            self.weights = coverage_weights_local(levels, self.mirror)
+        else:
+            self.weights = coverage_weights(levels, self.mirror)
         self.jeans_alarm: dict[str, Any] | None = None
         self.log_sink: Callable[[str], None] | None = None
         self._jeans: dict[str, float] = {}
@@ -126,8 +139,12 @@ class GridSimulation(Solver):
         #: wall seconds spent in each part of the steps so far (whole-run profile)
         self.timing = {"time_step_seconds": 0.0, "source_seconds": 0.0,
                        "transport_seconds": 0.0, "gravity_seconds": 0.0}
-        restrict(self.levels)
-        fill_ghosts(self.levels, self.boundaries)
+        if self.dist is None:
+            restrict(self.levels)
+            fill_ghosts(self.levels, self.boundaries)
+        else:
+            self.dist.restrict()
+            self.dist.fill_ghosts()
         self._solve_gravity()
 
     # --- stepping -----------------------------------------------------------------------
@@ -135,6 +152,12 @@ class GridSimulation(Solver):
         if self.gravity is None:
             return
         try:
+            if self.dist is not None:
+                from . import distributed
+
+                distributed.solve_gravity(self)
+                self._log_gravity_stats()
+                return
             phis = self.gravity([np.ascontiguousarray(lev.active("rho"))
                                  for lev in self.levels])
         except PoissonError as exc:
@@ -147,6 +170,10 @@ class GridSimulation(Solver):
 
     def time_step(self) -> float:
         """Courant, viscous and acceleration limits over all levels [s]."""
+        if self.dist is not None:
+            from . import distributed
+
+            return distributed.time_step(self)
         inv = 0.0
         for lev, heat in zip(self.levels, self.heat):
             lo, hi = lev.bounds()
@@ -163,6 +190,8 @@ class GridSimulation(Solver):
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if big else 1)
         if self.time_refinement == "subcycle" and len(self.levels) > 1:
             return self._subcycled_step(t_stop)
+        if self.dist is not None:
+            return self._distributed_step(t_stop)
         t0 = time.perf_counter()
         dt = min(self.time_step(), t_stop - self.t)
         if not dt > 0:
@@ -198,6 +227,27 @@ class GridSimulation(Solver):
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
         return sum(lev.cells for lev in self.levels)
+
+    def _distributed_step(self, t_stop: float) -> int:
+        """The global step on levels spread over several ranks (grid.distributed)."""
+        from . import distributed
+
+        _, (t0, t1, t2, t3) = distributed.step(self, t_stop)
+        self._solve_gravity()
+        tm = self.timing
+        tm["time_step_seconds"] += t1 - t0
+        tm["source_seconds"] += t2 - t1
+        tm["transport_seconds"] += t3 - t2
+        tm["gravity_seconds"] += time.perf_counter() - t3
+        self._rho_max = distributed.rho_max(self)
+        if self.steps % JEANS_CHECK_EVERY == 0:
+            self._check_jeans()
+        return sum(lev.cells for lev in self.levels)
+
+    def agree(self, value):
+        """Rank 0's ``value`` on every rank (the run loop's wall-clock and signal
+        decisions must be the same on all); ``value`` itself on one rank."""
+        return value if self.dist is None else self.dist.agree(value)
 
     def _subcycled_step(self, t_stop: float) -> int:
         """One base-level step with every finer level subcycled (grid.subcycle)."""
@@ -241,6 +291,11 @@ class GridSimulation(Solver):
 
     def check_state(self) -> None:
         """Raise NumericalFailure at the first NaN, infinite or non-positive density."""
+        if self.dist is not None:
+            from . import distributed
+
+            distributed.check_state(self)
+            return
         for k, lev in enumerate(self.levels):
             rho = lev.active("rho")
             bad = ~(rho > 0) | ~np.isfinite(rho)
@@ -256,6 +311,10 @@ class GridSimulation(Solver):
     def _check_jeans(self) -> dict[str, float]:
         """Jeans numbers of every level (cells not covered by a finer level); records the
         first time J > eta_p without heating."""
+        if self.dist is not None:
+            from . import distributed
+
+            return distributed.jeans_check(self)
         out: dict[str, float] = {}
         n_heated = 0
         j_eff = 0.0
@@ -322,9 +381,14 @@ class GridSimulation(Solver):
         if self.subcycler is not None:
             out["subcycle"] = json.dumps(self.subcycler.state())
             out.update({f"subcycle_{k}": v for k, v in self.subcycler.face_arrays().items()})
-        for k, lev in enumerate(self.levels):
-            for name in self.FIELDS:
-                out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
+        if self.dist is not None:  # whole levels, as on one rank (gathered on rank 0)
+            for k in range(len(self.levels)):
+                for name, arr in self.dist.whole_ghosted(k, self.FIELDS).items():
+                    out[f"level_{k}_{name}"] = arr
+        else:
+            for k, lev in enumerate(self.levels):
+                for name in self.FIELDS:
+                    out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
         if self.poisson is not None:
             for k, x in enumerate(self.poisson.warm_start_state()):
                 out[f"poisson_x_{k}"] = x
@@ -341,7 +405,10 @@ class GridSimulation(Solver):
         self._jeans = json.loads(state["jeans"])
         for k, lev in enumerate(self.levels):
             for name in self.FIELDS:
-                getattr(lev, name)[...] = state[f"level_{k}_{name}"]
+                if self.dist is not None:
+                    self.dist.set_ghosted(k, name, np.asarray(state[f"level_{k}_{name}"]))
+                else:
+                    getattr(lev, name)[...] = state[f"level_{k}_{name}"]
         if "subcycle" in state and self.time_refinement == "subcycle":
             from .subcycle import Subcycler
 
@@ -368,18 +435,23 @@ class GridSimulation(Solver):
     # --- protocol -----------------------------------------------------------------------
     def resolution(self) -> str:
         """e.g. 'base=64,levels=2'."""
-        return f"base={self.levels[0].n[0]},levels={len(self.levels) - 1}"
+        return f"base={self.levels[0].geometry.shape[0]},levels={len(self.levels) - 1}"
 
     def series_attrs(self) -> dict[str, Any]:
         """Grid layout and method parameters for series.nc."""
-        return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].n[0],
+        return {"levels": len(self.levels) - 1, "base_cells": self.levels[0].geometry.shape[0],
                 "finest_dx": self.levels[-1].dx, "heating": int(self.heating),
                 "heating_eta": self.heating_eta, "viscosity": self.viscosity,
                 "time_refinement": self.time_refinement}
 
     def diagnostics(self) -> dict[str, float]:
         """Every series variable (cgs) plus per-level masses, Jeans numbers and outflow."""
-        d = hierarchy_diagnostics(self.levels, self.weights, self.eos, self.mirror)
+        if self.dist is not None:
+            from . import distributed
+
+            d = distributed.diagnostics(self)
+        else:
+            d = hierarchy_diagnostics(self.levels, self.weights, self.eos, self.mirror)
         d.update(self._check_jeans())
         d["mass_outflow"] = self.mass_outflow
         d["cfl_dt"] = self.dt
@@ -411,6 +483,13 @@ class GridSimulation(Solver):
 
         root = {"case": self.case, "solver": self.name, "resolution": self.resolution(),
                 "t": self.t, "units": "cgs", "mirror_z": int(self.mirror), **attrs}
+        if self.dist is not None:  # rank 0 gathers the levels and writes the one file
+            from . import distributed
+
+            whole = distributed.gathered_levels(self)
+            if whole is not None:
+                write_snapshot(path, whole, root)
+            return
         write_snapshot(path, self.levels, root)
 
 

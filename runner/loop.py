@@ -190,6 +190,10 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
         if resume else False
     guard = entry.guard if entry is not None else None
     can_ck = solver.supports_checkpoints
+    # on several MPI ranks (runner.ranks) the wall-clock and signal decisions are rank 0's,
+    # and rank 0 alone writes
+    agree = getattr(solver, "agree", None) or (lambda value: value)
+    writes = getattr(writer, "writes", True)
     dt_floor = spec.time.dt_floor * t_unit
     rho_stop = spec.time.rho_stop
     if not can_ck:
@@ -207,7 +211,12 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                   "snap_index": snap_index, "next_snap": next_snap, "next_output": next_output,
                   "checkpoint_index": ck_index, "guard_broken": guard_broken,
                   "case": spec.name}
-        path = write_checkpoint(writer.path, ck_index, driver, solver.checkpoint_state())
+        state = solver.checkpoint_state()
+        if not writes:
+            ck_index += 1
+            last_ck_wall = time.perf_counter()
+            return None
+        path = write_checkpoint(writer.path, ck_index, driver, state)
         writer.log(f"checkpoint {path.name} at t/t_ff = {solver.t / t_unit:.4f}")
         ck_index += 1
         last_ck_wall = time.perf_counter()
@@ -245,9 +254,10 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
             for k in range(first_out, len(outs)):
                 t_target = outs[k] * t_unit
                 while solver.t < t_target * (1 - 1e-12):
-                    if flag.signum is not None:
+                    signum = agree(flag.signum)
+                    if signum is not None:
                         path = checkpoint(k)
-                        raise RunInterrupted(flag.signum, path)
+                        raise RunInterrupted(signum, path)
                     prog.add(solver.step(t_target))
                     check_step(solver, dt_floor)
                     rho_now = solver.rho_max
@@ -274,7 +284,8 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                 if stopped or t_out >= next_snap - 1e-9 or k == len(outs) - 1:
                     attrs = {"index": snap_index, "t": solver.t, "t_tff": t_out}
                     snap = writer.snapshot_path(snap_index)
-                    ensure_space(snap.parent, solver.snapshot_nbytes(), snap.name)
+                    if writes:
+                        ensure_space(snap.parent, solver.snapshot_nbytes(), snap.name)
                     try:
                         solver.write_snapshot(snap, attrs)
                     except (OSError, RuntimeError) as exc:
@@ -289,8 +300,8 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
                 if stopped:
                     break
                 now = time.perf_counter()
-                if k < len(outs) - 1 and (now - last_ck_wall >= ck_wall
-                                          or t_out >= next_ck_tff - 1e-9):
+                if k < len(outs) - 1 and agree(now - last_ck_wall >= ck_wall
+                                                or t_out >= next_ck_tff - 1e-9):
                     checkpoint(k + 1)
                     while next_ck_tff <= t_out + 1e-9:
                         next_ck_tff += ck_tff

@@ -15,6 +15,7 @@ from cases.solver import SolverEntry
 from cases.spec import CaseSpec
 
 from .loop import RunInterrupted, run_simulation
+from .ranks import NullWriter, barrier, rank_and_size
 
 EXIT_FAILED = 1
 
@@ -54,8 +55,15 @@ def _series_attrs(sim, entry: SolverEntry) -> dict:
 
 
 def _open_run(entry, spec, out, force, resume, options):
-    """Build the solver and its writer, from scratch or from the newest checkpoint."""
+    """Build the solver and its writer, from scratch or from the newest checkpoint.
+
+    On several MPI ranks every rank builds the solver (and restores its checkpoint);
+    rank 0 alone writes the folder (:mod:`runner.ranks`)."""
     sim = entry.build(spec, **options)
+    rank, size = rank_and_size()
+    if size > 1 and not getattr(sim, "supports_ranks", False):
+        raise UserError(f"the {entry.name} solver runs on one MPI rank (it uses the "
+                        f"node's cores as threads); start it without mpiexec")
     if resume and folder_holds_run(out):
         found = newest_valid_checkpoint(out)
         if found is None:
@@ -64,11 +72,15 @@ def _open_run(entry, spec, out, force, resume, options):
         path, driver, state = found
         if not sim.supports_checkpoints:
             raise RunFolderError(f"the {entry.name} solver cannot resume from checkpoints")
-        writer = RunWriter.resume(out, spec, driver["t"], int(driver["snap_index"]))
+        barrier()  # every rank has read the checkpoint before rank 0 opens the folder
+        writer = (RunWriter.resume(out, spec, driver["t"], int(driver["snap_index"]))
+                  if rank == 0 else NullWriter(out))
         sim.restore_state(state)
         writer.log(f"resumed from {path.name} at t/t_ff = "
                    f"{driver['t'] / spec.time.t_ff_quoted:.4f}")
         return sim, writer, driver
+    if rank != 0:
+        return sim, NullWriter(out, _series_attrs(sim, entry)), None
     writer = RunWriter(out, spec, entry.name, sim.resolution(), attrs=_series_attrs(sim, entry),
                        force=force)
     return sim, writer, None
@@ -85,11 +97,14 @@ def run_case(entry: SolverEntry, spec: CaseSpec, out: Path, *, until: float | No
     """
     name = entry.name
     stream = stream if stream is not None else (None if quiet else sys.stdout)
+    if rank_and_size()[0] != 0:
+        stream = None  # rank 0 prints the progress
     check_fits(spec, entry)
     options = check_options(entry, options or {})
     if not resume and not force and folder_holds_run(Path(out)):
         raise RunFolderError(f"{out} already holds a run; use --force to overwrite it or "
                              "--resume to continue it")
+    barrier()  # every rank has looked at the folder before rank 0 creates it
     t0 = time.perf_counter()
     try:
         sim, writer, driver = _open_run(entry, spec, Path(out), force, resume, options)

@@ -1,0 +1,663 @@
+"""The grid hierarchy over several MPI ranks: layout, halo and level-coupling exchanges,
+reductions, and the global step on distributed levels.
+
+Each level's fields are PETSc DMDA local vectors (:class:`grid.levels.DMDAFields`): a rank
+owns a box of cells ``lo <= i < hi`` (global active indices, per axis) and holds it with
+``ng`` ghost layers.  Index spaces used here:
+
+- *active* indices 0 .. n-1 of a level (``lo``, ``hi`` of the owned box);
+- *ghosted-global* indices 0 .. n + 2 ng - 1, the index of the single-rank array
+  (active index + ng); a rank's local array index i is ghosted-global ``lo + i``.
+
+Ghosts between ranks of one level come from the DMDA (``globalToLocal``, box stencil,
+:meth:`grid.levels.Level.exchange`); the kernels of :mod:`grid.operators` then run
+unchanged on each rank's local arrays.  What crosses levels goes through
+:class:`BoxExchange`, a point-to-point gather of rectangular sub-blocks
+(``MPI_Alltoall`` of the pieces, mpi4py): each rank asks for one box of another level's
+(or another index space's) data and receives, from every rank whose held box meets it,
+the intersection.  Used for
+
+- child ghosts: the parent's ghosted block under the rank's child block (+ 2 cells);
+- restriction: the child's coarse averages under the rank's owned parent cells (+ 1);
+- gravity: the whole density of each level (the right-hand sides, multipole and face
+  interpolation of :mod:`grid.poisson` work on replicated level arrays, the KSP solve
+  is distributed);
+- snapshots and checkpoints: whole ghosted levels, to rank 0.
+
+The reflux planes (the child's boundary fluxes averaged over parent faces, one plane per
+side) are summed over ranks with ``MPI_Allreduce`` (each entry comes from one rank, so
+the sum is exact).  Reductions (CFL time step, rho_max, the diagnostics, the Jeans
+statistics) are ``MPI_Allreduce``.  On one rank none of this is used: the single-rank
+step of :mod:`grid.simulation` runs unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cases.solver import NumericalFailure
+
+from . import boundary_kernels as bk
+from .distributed_kernels import coarse_face_momentum
+from .levels import STAGGER, VELOCITIES, Level
+from .operators import source_step, sweep_order, transport_sweep
+from .timestep import inverse_time_step
+
+
+def mpi_comm():
+    """The world communicator (mpi4py), the one PETSc.COMM_WORLD wraps."""
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+def world_size() -> int:
+    """Number of MPI ranks of this run (1 without mpi4py)."""
+    try:
+        return mpi_comm().Get_size()
+    except ImportError:  # pragma: no cover - depends on the installation
+        return 1
+
+
+def balanced_ranges(n: int, parts: int, unit: int) -> list[int]:
+    """Sizes of ``parts`` consecutive ranges covering ``n`` cells, each a multiple of
+    ``unit`` (a child's refinement ratio, so that no rank splits a parent cell)."""
+    blocks = n // unit
+    if blocks < parts:
+        raise ValueError(f"{n} cells in units of {unit} cannot be split over {parts} ranks")
+    base, extra = divmod(blocks, parts)
+    return [unit * (base + (1 if i < extra else 0)) for i in range(parts)]
+
+
+@dataclass(frozen=True)
+class LevelLayout:
+    """The box of a level that one rank owns, and everyone's boxes.
+
+    ``lo``, ``hi`` (3,) active indices of the owned cells; ``n`` the level's cells.
+    """
+
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+    n: tuple[int, int, int]
+    ng: int
+    boxes: tuple  # ((lo, hi), ...) of every rank
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Owned cells per axis."""
+        return tuple(int(b - a) for a, b in zip(self.lo, self.hi))
+
+    def touches(self, axis: int, side: str) -> bool:
+        """True when the owned box reaches the level's lower/upper edge along ``axis``."""
+        return self.lo[axis] == 0 if side == "lower" else self.hi[axis] == self.n[axis]
+
+    def held_box(self, rank: int | None = None):
+        """Ghosted-global box of the values a rank is the source of: its owned cells and
+        the physical ghosts beyond the level edges it reaches (the boxes tile the whole
+        ghosted array)."""
+        lo, hi = (self.lo, self.hi) if rank is None else self.boxes[rank]
+        g = self.ng
+        blo = tuple(0 if a == 0 else a + g for a in lo)
+        bhi = tuple(m + 2 * g if b == m else b + g for b, m in zip(hi, self.n))
+        return blo, bhi
+
+    def active_slice(self):
+        """Slices of the owned cells in a whole-level active array."""
+        return tuple(slice(a, b) for a, b in zip(self.lo, self.hi))
+
+
+def layout_of(da, shape, ng: int) -> LevelLayout:
+    """The :class:`LevelLayout` of a DMDA created with reversed sizes (grid.levels)."""
+    ranges = da.getRanges()  # DMDA axes (z, y, x) in our naming
+    lo = tuple(int(ranges[2 - a][0]) for a in range(3))
+    hi = tuple(int(ranges[2 - a][1]) for a in range(3))
+    boxes = tuple(mpi_comm().allgather((lo, hi)))
+    return LevelLayout(lo, hi, tuple(int(m) for m in shape), ng, boxes)
+
+
+def _intersect(a, b):
+    lo = tuple(max(x, y) for x, y in zip(a[0], b[0]))
+    hi = tuple(min(x, y) for x, y in zip(a[1], b[1]))
+    return (lo, hi) if all(h > l for l, h in zip(lo, hi)) else None
+
+
+def _slices(box, origin):
+    return tuple(slice(l - o, h - o) for l, h, o in zip(box[0], box[1], origin))
+
+
+class BoxExchange:
+    """Gather of one rectangular box per rank from data held in boxes over the ranks.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    held : ((lo, hi) per rank)
+        The box (in one index space) whose values each rank holds.
+    want : (lo, hi) or None
+        The box this rank receives (None: nothing).  Collective: every rank builds the
+        exchange with its own ``want``.
+    """
+
+    def __init__(self, comm, held, want):
+        self.comm = comm
+        rank = comm.Get_rank()
+        wants = comm.allgather(want)
+        self.held = held[rank]
+        self.want = want
+        self.send = [None if w is None else _intersect(self.held, w) for w in wants]
+        self.recv = [None if want is None else _intersect(h, want) for h in held]
+
+    def run(self, arrays: dict[str, np.ndarray], origin) -> dict[str, np.ndarray]:
+        """Exchange ``arrays`` (this rank's, index ``origin`` at their [0, 0, 0]); returns
+        the wanted box of each (NaN where no rank held a value)."""
+        pieces = []
+        for box in self.send:
+            if box is None:
+                pieces.append(None)
+            else:
+                sl = _slices(box, origin)
+                pieces.append({k: np.ascontiguousarray(a[sl]) for k, a in arrays.items()})
+        got = self.comm.alltoall(pieces)
+        if self.want is None:
+            return {}
+        shape = tuple(h - l for l, h in zip(*self.want))
+        out = {k: np.full(shape, np.nan) for k in arrays}
+        for box, piece in zip(self.recv, got):
+            if box is None or piece is None:
+                continue
+            sl = _slices(box, self.want[0])
+            for k, a in piece.items():
+                out[k][sl] = a
+        return out
+
+
+class Distributed:
+    """The exchanges of one distributed hierarchy, built once from its levels."""
+
+    def __init__(self, levels: list[Level], boundaries):
+        from mpi4py import MPI
+
+        self.MPI = MPI
+        self.comm = mpi_comm()
+        self.rank = self.comm.Get_rank()
+        self.size = self.comm.Get_size()
+        self.levels = levels
+        self.boundaries = boundaries
+        self.layouts = [lev.layout for lev in levels]
+        self._prolong = [None] + [self._prolong_exchange(k) for k in range(1, len(levels))]
+        self._restrict = [None] + [self._restrict_exchange(k) for k in range(1, len(levels))]
+        self._whole = [self._whole_exchange(lay, everyone=True) for lay in self.layouts]
+        self._to_root = [self._held_exchange(lay) for lay in self.layouts]
+        self._outside = {}
+
+    # --- set-up of the exchanges ----------------------------------------------------
+    def _prolong_exchange(self, k: int) -> BoxExchange:
+        """Parent ghosted-global block under this rank's child block (+ the stencils)."""
+        child, parent = self.levels[k], self.levels[k - 1]
+        lay, play = child.layout, parent.layout
+        r, g = child.ratio, child.ng
+        lo, hi = [], []
+        for a in range(3):
+            u0 = child.corner[a] + (lay.lo[a] - g) / r
+            u1 = child.corner[a] + (lay.hi[a] + g) / r
+            lo.append(max(0, math.floor(u0) - 2))
+            hi.append(min(play.n[a] + 2 * g, math.floor(u1) + 3))
+        held = [play.held_box(q) for q in range(self.size)]
+        return BoxExchange(self.comm, held, (tuple(lo), tuple(hi)))
+
+    def _restrict_exchange(self, k: int) -> BoxExchange:
+        """Coarse averages of child k (index space: parent cells under the child, 0 at
+        the child's first) under this rank's owned parent cells, one more below."""
+        child, parent = self.levels[k], self.levels[k - 1]
+        lay, play = child.layout, parent.layout
+        r = child.ratio
+        foot = [m // r for m in lay.n]
+        first = [int(s) - parent.ng for s in child.start]  # active parent index
+        held = [(tuple(a // r for a in b[0]), tuple(a // r for a in b[1])) for b in lay.boxes]
+        lo = [max(0, play.lo[a] - first[a] - 1) for a in range(3)]
+        hi = [min(foot[a], play.hi[a] - first[a]) for a in range(3)]
+        want = (tuple(lo), tuple(hi)) if all(h > l for l, h in zip(lo, hi)) else None
+        return BoxExchange(self.comm, held, want)
+
+    def _whole_exchange(self, lay: LevelLayout, everyone: bool) -> BoxExchange:
+        """Whole active level (active indices) to every rank (or rank 0)."""
+        held = [b for b in lay.boxes]
+        want = ((0, 0, 0), lay.n) if everyone or self.rank == 0 else None
+        return BoxExchange(self.comm, held, want)
+
+    def _held_exchange(self, lay: LevelLayout) -> BoxExchange:
+        """Whole ghosted level (ghosted-global indices) to rank 0."""
+        held = [lay.held_box(q) for q in range(self.size)]
+        g = lay.ng
+        want = ((0, 0, 0), tuple(m + 2 * g for m in lay.n)) if self.rank == 0 else None
+        return BoxExchange(self.comm, held, want)
+
+    def _outside_mask(self, k: int, stagger: int) -> np.ndarray:
+        """Local cells of level k that the parent fills: outside the level's active
+        cells, or its lower boundary face along the stagger axis (prolong_ghosts)."""
+        key = (k, stagger)
+        if key not in self._outside:
+            lev = self.levels[k]
+            lay, g = lev.layout, lev.ng
+            inside = []
+            for a in range(3):
+                idx = lay.lo[a] - g + np.arange(lay.shape[a] + 2 * g)  # active index
+                ok = (idx >= 0) & (idx < lay.n[a])
+                if stagger == a:
+                    ok &= idx != 0
+                inside.append(ok)
+            ins = inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :]
+            self._outside[key] = ~ins
+        return self._outside[key]
+
+    # --- reductions -----------------------------------------------------------------
+    def max(self, x: float) -> float:
+        return float(self.comm.allreduce(float(x), op=self.MPI.MAX))
+
+    def sum(self, x: float) -> float:
+        return float(self.comm.allreduce(float(x), op=self.MPI.SUM))
+
+    def agree(self, value):
+        """Rank 0's ``value`` on every rank (decisions from wall clocks and signals)."""
+        return self.comm.bcast(value, root=0)
+
+    # --- ghosts -----------------------------------------------------------------------
+    def fill_ghosts(self, names=("rho", "vx", "vy", "vz")) -> None:
+        """grid.ghosts.fill_ghosts on distributed levels, coarse to fine."""
+        from .ghosts import _touches
+
+        levels, boundaries = self.levels, self.boundaries
+        for k, lev in enumerate(levels):
+            lay, g = lev.layout, lev.ng
+            if k > 0:
+                parent = levels[k - 1]
+                ex = self._prolong[k]
+                blocks = ex.run({n: getattr(parent, n) for n in names}, parent.layout.lo)
+            for name in names:
+                lev.exchange(name)
+                arr = getattr(lev, name)
+                stag = STAGGER[name]
+                if k > 0:
+                    corner = np.array([lev.corner[a] + lay.lo[a] / lev.ratio - ex.want[0][a]
+                                       for a in range(3)])
+                    tmp = np.zeros_like(arr)
+                    bk.prolong_ghosts(blocks[name], tmp, stag, lev.ratio, corner, g)
+                    mask = self._outside_mask(k, stag)
+                    arr[mask] = tmp[mask]
+                for ax in range(3):
+                    for side, kind in zip(("lower", "upper"), boundaries[ax]):
+                        if kind == "periodic" or not lay.touches(ax, side):
+                            continue  # the DMDA wraps periodic axes
+                        if k == 0 or (kind == "reflect" and _touches(lev, levels[0], ax, side)):
+                            bk.fill_physical(arr, ax, g, side, kind, stag == ax)
+
+    # --- level coupling -------------------------------------------------------------
+    def child_planes(self, k: int, axis: int) -> dict[str, np.ndarray]:
+        """Level k's (>= 1) last-sweep mass fluxes on its two boundary planes along
+        ``axis``, averaged over each parent face, whole planes on every rank."""
+        lev = self.levels[k]
+        lay, g, r = lev.layout, lev.ng, lev.ratio
+        flux = lev.scratch["flux"]
+        t = [a for a in range(3) if a != axis]
+        shape = tuple(lay.n[a] // r for a in t)
+        out = {}
+        for name, side in (("child_lo", "lower"), ("child_hi", "upper")):
+            full = np.zeros(shape)
+            if lay.touches(axis, side):
+                index = g if side == "lower" else g + lay.shape[axis]
+                sl = [slice(g, g + m) for m in lay.shape]
+                sl[axis] = index
+                plane = flux[tuple(sl)].copy()
+                m1, m2 = plane.shape
+                avg = plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
+                c = [lay.lo[a] // r for a in t]
+                full[c[0]:c[0] + avg.shape[0], c[1]:c[1] + avg.shape[1]] = avg
+            self.comm.Allreduce(self.MPI.IN_PLACE, full, op=self.MPI.SUM)
+            out[name] = full
+        return out
+
+    def _reflux_slices(self, k: int, axis: int, side: str):
+        """Where this rank refluxes level k (the parent of k + 1) on ``side`` ('lo' | 'hi')
+        of its child along ``axis``: (parent cells, parent faces) as local slices and the
+        matching part of the child's plane; None when it owns none of those cells."""
+        key = (k, axis, side)
+        if key in self._outside:
+            return self._outside[key]
+        parent, child = self.levels[k], self.levels[k + 1]
+        play, g = parent.layout, parent.ng
+        lo = [int(s) for s in child.start]  # ghosted-global parent indices
+        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        cell = lo[axis] - 1 if side == "lo" else hi[axis]
+        face = lo[axis] if side == "lo" else hi[axis]
+        own = [(play.lo[a] + g, play.hi[a] + g) for a in range(3)]
+        out = None
+        if own[axis][0] <= cell < own[axis][1]:
+            sl_cell, sl_face, sl_plane = [None] * 3, [None] * 3, []
+            for a in range(3):
+                if a == axis:
+                    sl_cell[a] = cell - play.lo[a]
+                    sl_face[a] = face - play.lo[a]
+                    continue
+                a0, a1 = max(lo[a], own[a][0]), min(hi[a], own[a][1])
+                if a1 <= a0:
+                    sl_plane = None
+                    break
+                sl_cell[a] = sl_face[a] = slice(a0 - play.lo[a], a1 - play.lo[a])
+                sl_plane.append(slice(a0 - lo[a], a1 - lo[a]))
+            if sl_plane is not None:
+                out = (tuple(sl_cell), tuple(sl_face), tuple(sl_plane))
+        self._outside[key] = out
+        return out
+
+    def boundary_fluxes(self, k: int, axis: int) -> dict[str, np.ndarray]:
+        """grid.operators.boundary_fluxes of level k's last sweep (taken at once: levels
+        of equal shape share the flux scratch): the child planes of level k >= 1, whole
+        on every rank, and the parent-side fluxes this rank refluxes with."""
+        out = self.child_planes(k, axis) if k > 0 else {}
+        if k + 1 < len(self.levels):
+            flux = self.levels[k].scratch["flux"]
+            for side in ("lo", "hi"):
+                where = self._reflux_slices(k, axis, side)
+                if where is not None:
+                    out[f"parent_{side}"] = flux[where[1]].copy()
+        return out
+
+    def reflux(self, fluxes: list[dict[str, np.ndarray]], axis: int, dt: float) -> None:
+        """grid.operators.reflux on distributed levels: each rank corrects the parent
+        cells it owns just outside its child, with its own parent-side fluxes."""
+        from .ghosts import _touches
+
+        levels, boundaries = self.levels, self.boundaries
+        for k in range(len(levels) - 1):
+            parent, child = levels[k], levels[k + 1]
+            f = dt / parent.dx
+            for side in ("lo", "hi"):
+                if boundaries[axis][0 if side == "lo" else 1] == "reflect" and _touches(
+                        child, levels[0], axis, "lower" if side == "lo" else "upper"):
+                    continue
+                where = self._reflux_slices(k, axis, side)
+                if where is None:
+                    continue
+                sl_cell, _, sl_plane = where
+                d = fluxes[k + 1][f"child_{side}"][sl_plane] - fluxes[k][f"parent_{side}"]
+                parent.rho[sl_cell] += (-f if side == "lo" else f) * d
+
+    def restrict(self) -> None:
+        """grid.operators.restrict on distributed levels, finest first: each child rank
+        averages its own cells, the parent's owners receive the averages they cover."""
+        levels = self.levels
+        for lev in levels[1:]:
+            lev.exchange("rho")  # the face densities below read the neighbours' cells
+        for k in range(len(levels) - 1, 0, -1):
+            child, parent = levels[k], levels[k - 1]
+            lay, r, g = child.layout, child.ratio, child.ng
+            nc = tuple(m // r for m in lay.shape)
+            coarse = {"rho": np.zeros(nc)}
+            bk.restrict_density(child.rho, coarse["rho"], r, np.zeros(3, np.int64), g)
+            for ax, name in enumerate(VELOCITIES):
+                skip = 1 if lay.lo[ax] == 0 else 0  # the child's own lower boundary face
+                coarse[name] = coarse_face_momentum(getattr(child, name), child.rho, ax, r,
+                                                    g, skip)
+            ex = self._restrict[k]
+            origin = tuple(a // r for a in lay.lo)
+            got = ex.run(coarse, origin)
+            if ex.want is not None:
+                self._apply_restriction(parent, child, ex.want, got)
+            if k - 1 > 0:
+                parent.exchange("rho")
+
+    def _apply_restriction(self, parent: Level, child: Level, want, got) -> None:
+        play, g = parent.layout, parent.ng
+        first = [int(s) - g for s in child.start]
+        foot = [m // child.ratio for m in child.n]
+        # owned parent cells under the child, in footprint coordinates
+        own_lo = [max(0, play.lo[a] - first[a]) for a in range(3)]
+        own_hi = [min(foot[a], play.hi[a] - first[a]) for a in range(3)]
+        w0 = want[0]
+        rho_c = got["rho"]
+        src = tuple(slice(own_lo[a] - w0[a], own_hi[a] - w0[a]) for a in range(3))
+        dst = tuple(slice(own_lo[a] + first[a] - play.lo[a] + g,
+                          own_hi[a] + first[a] - play.lo[a] + g) for a in range(3))
+        parent.rho[dst] = rho_c[src]
+        for ax, name in enumerate(VELOCITIES):
+            lo_f = list(own_lo)
+            lo_f[ax] = max(own_lo[ax], 1)  # faces strictly inside the child
+            if lo_f[ax] >= own_hi[ax]:
+                continue
+            src = tuple(slice(lo_f[a] - w0[a], own_hi[a] - w0[a]) for a in range(3))
+            below = list(src)
+            below[ax] = slice(src[ax].start - 1, src[ax].stop - 1)
+            rf = 0.5 * (rho_c[src] + rho_c[tuple(below)])
+            dst = tuple(slice(lo_f[a] + first[a] - play.lo[a] + g,
+                              own_hi[a] + first[a] - play.lo[a] + g) for a in range(3))
+            getattr(parent, name)[dst] = got[name][src] / rf
+
+    def boundary_outflow(self, axis: int, dt: float) -> float:
+        """Mass through the base level's outer faces along ``axis`` in the last sweep,
+        (out - in) [g], summed over ranks."""
+        lev = self.levels[0]
+        lay, g = lev.layout, lev.ng
+        f = np.moveaxis(lev.scratch["flux"], axis, 0)
+        t = [m for a, m in enumerate(lay.shape) if a != axis]
+        part = 0.0
+        if lay.touches(axis, "upper"):
+            part += float(f[g + lay.shape[axis], g:g + t[0], g:g + t[1]].sum())
+        if lay.touches(axis, "lower"):
+            part -= float(f[g, g:g + t[0], g:g + t[1]].sum())
+        return self.sum(part) * dt * lev.dx**2
+
+    # --- whole levels -----------------------------------------------------------------
+    def whole_active(self, k: int, name: str) -> np.ndarray:
+        """Level k's active field ``name`` assembled on every rank."""
+        lev = self.levels[k]
+        return self._whole[k].run({name: lev.active(name)}, lev.layout.lo)[name]
+
+    def whole_ghosted(self, k: int, names) -> dict[str, np.ndarray]:
+        """Level k's ghosted fields on rank 0 (single-rank layout); {} elsewhere."""
+        lev = self.levels[k]
+        return self._to_root[k].run({n: getattr(lev, n) for n in names}, lev.layout.lo)
+
+    def set_ghosted(self, k: int, name: str, whole: np.ndarray) -> None:
+        """Level k's field ``name`` from a whole ghosted array (a checkpoint)."""
+        lev = self.levels[k]
+        lay = lev.layout
+        sl = tuple(slice(a, b + 2 * lev.ng) for a, b in zip(lay.lo, lay.hi))
+        getattr(lev, name)[...] = whole[sl]
+
+
+def coverage_weights_local(levels: list[Level], mirror: bool) -> list[np.ndarray]:
+    """grid.diagnostics.coverage_weights of the owned cells of each level."""
+    out = []
+    for k, lev in enumerate(levels):
+        w = np.full(lev.geometry.shape, 2.0 if mirror else 1.0)
+        if k + 1 < len(levels):
+            child = levels[k + 1]
+            s = child.start - lev.ng
+            m = [c // child.ratio for c in child.geometry.shape]
+            w[s[0]:s[0] + m[0], s[1]:s[1] + m[1], s[2]:s[2] + m[2]] = 0.0
+        out.append(np.ascontiguousarray(w[lev.layout.active_slice()]))
+    return out
+
+
+# --- the global step and the solver-interface parts on distributed levels ------------
+def time_step(sim) -> float:
+    """GridSimulation.time_step over all ranks [s]."""
+    inv = 0.0
+    for lev, heat in zip(sim.levels, sim.heat):
+        lo, hi = lev.bounds()
+        inv = max(inv, inverse_time_step(lev.rho, lev.vx, lev.vy, lev.vz, lev.phi, sim.eos,
+                                         heat, sim.viscosity, lev.dx, lo, hi))
+    inv = sim.dist.max(inv)
+    return sim.courant / inv if inv > 0 else math.inf
+
+
+def step(sim, t_stop: float):
+    """One global step of every level (GridSimulation.step on distributed levels).
+
+    Returns the wall times (t0, t1, t2, t3) of its parts for the solver's profile."""
+    import time
+
+    dist = sim.dist
+    t0 = time.perf_counter()
+    dt = min(time_step(sim), t_stop - sim.t)
+    if not dt > 0:
+        raise ValueError(f"no time left to step: t = {sim.t}, t_stop = {t_stop}")
+    t1 = time.perf_counter()
+    for lev, heat in zip(sim.levels, sim.heat):
+        source_step(lev, dt, sim.eos, heat, sim.viscosity)
+    t2 = time.perf_counter()
+    for m, axis in enumerate(sweep_order(sim.steps)):
+        dist.fill_ghosts(VELOCITIES if m == 0 else ("rho", *VELOCITIES))
+        fluxes = []
+        for k, lev in enumerate(sim.levels):
+            transport_sweep(lev, axis, dt)
+            fluxes.append(dist.boundary_fluxes(k, axis))
+            if k == 0:
+                sim.mass_outflow += (dist.boundary_outflow(axis, dt)
+                                     * (2.0 if sim.mirror else 1.0))
+        dist.reflux(fluxes, axis, dt)
+    dist.restrict()
+    dist.fill_ghosts()
+    sim.t += dt
+    sim.dt = dt
+    sim.steps += 1
+    t3 = time.perf_counter()
+    return dt, (t0, t1, t2, t3)
+
+
+def solve_gravity(sim) -> list[np.ndarray]:
+    """The potentials of all levels (whole arrays on every rank) from the distributed
+    densities; the owned parts go into the levels' phi and their ghosts are filled."""
+    dist = sim.dist
+    rhos = [dist.whole_active(k, "rho") for k in range(len(sim.levels))]
+    phis = sim.gravity(rhos)
+    for lev, phi in zip(sim.levels, phis):
+        lev.active("phi")[...] = phi[lev.layout.active_slice()]
+    dist.fill_ghosts(names=("phi",))
+    return phis
+
+
+def rho_max(sim) -> float:
+    return sim.dist.max(max(float(lev.active("rho").max()) for lev in sim.levels))
+
+
+def check_state(sim) -> None:
+    """GridSimulation.check_state over all ranks: the first bad cell of the lowest rank
+    that has one is reported on every rank."""
+    found = None
+    for k, lev in enumerate(sim.levels):
+        rho = lev.active("rho")
+        bad = ~(rho > 0) | ~np.isfinite(rho)
+        if bad.any():
+            idx = np.unravel_index(int(np.argmax(bad)), rho.shape)
+            gidx = tuple(int(i) + int(o) for i, o in zip(idx, lev.layout.lo))
+            pos = [float(lev.geometry.centres(a)[gidx[a]]) for a in range(3)]
+            found = (k, gidx, pos, float(rho[idx]))
+            break
+    allf = sim.dist.comm.allgather(found)
+    hits = [f for f in allf if f is not None]
+    if hits:
+        k, gidx, pos, val = hits[0]
+        raise NumericalFailure(
+            "density", f"level {k} cell {gidx} at x = "
+            f"({pos[0]:.3e}, {pos[1]:.3e}, {pos[2]:.3e}) cm", sim.t, sim.steps, f"rho = {val}")
+
+
+def jeans_check(sim) -> dict[str, float]:
+    """GridSimulation._check_jeans over all ranks."""
+    from .heating import jeans_statistics
+
+    dist = sim.dist
+    out: dict[str, float] = {}
+    n_heated = 0.0
+    j_eff = 0.0
+    for k, lev in enumerate(sim.levels):
+        lo, hi = lev.bounds()
+        j0, j1, nh = jeans_statistics(lev.rho, sim.weights[k], sim.eos, sim.heat[k],
+                                      sim.g_const, lev.dx, lo, hi)
+        j0 = dist.max(j0)
+        out[f"jeans_max_level_{k}"] = j0
+        j_eff = max(j_eff, dist.max(j1))
+        n_heated += dist.sum(nh)
+        if j0 > sim.heating_eta and sim.jeans_alarm is None:
+            rho = np.where(sim.weights[k] > 0, lev.active("rho"), 0.0)
+            idx = np.unravel_index(int(np.argmax(rho)), rho.shape)
+            gidx = [int(i) + int(o) for i, o in zip(idx, lev.layout.lo)]
+            pos = [float(lev.geometry.centres(a)[gidx[a]]) for a in range(3)]
+            best = max(dist.comm.allgather((float(rho[idx]), -dist.rank, pos)))
+            sim.jeans_alarm = {"t": sim.t, "t_tff": sim.t / sim.t_unit, "level": k,
+                               "J": float(j0), "position_cm": best[2]}
+    out["jeans_eff_max"] = j_eff
+    out["n_heated"] = float(n_heated)
+    sim._jeans = out
+    return out
+
+
+def diagnostics(sim) -> dict[str, float]:
+    """grid.diagnostics.hierarchy_diagnostics over all ranks (sums and maxima reduced)."""
+    from .diagnostics import cell_velocities, thermal_energy_sum
+
+    dist = sim.dist
+    keys = ("mass", "e_kin", "e_grav", "e_therm", "l_z")
+    parts = []
+    rmax = 0.0
+    for lev, w in zip(sim.levels, sim.weights):
+        lay = lev.layout
+        dv = lev.dx**3
+        rho = lev.active("rho")
+        ux, uy, uz = cell_velocities(lev)  # lev.n is the owned block
+        geo = lev.geometry
+        x = geo.centres(0)[lay.lo[0]:lay.hi[0], None, None]
+        y = geo.centres(1)[None, lay.lo[1]:lay.hi[1], None]
+        wr = w * rho
+        rmax = max(rmax, float(rho.max()))
+        parts.append([float(wr.sum()) * dv,
+                      0.5 * float((wr * (ux * ux + uy * uy + uz * uz)).sum()) * dv,
+                      0.5 * float((wr * lev.active("phi")).sum()) * dv,
+                      thermal_energy_sum(np.ascontiguousarray(rho), w, sim.eos) * dv,
+                      float((wr * (x * uy - y * ux)).sum()) * dv,
+                      float(rho.sum()) * dv * (2.0 if sim.mirror else 1.0)])
+    local = np.array(parts)
+    total = np.zeros_like(local)
+    dist.comm.Allreduce(local, total, op=dist.MPI.SUM)
+    out = {"rho_max": dist.max(rmax)}
+    for i, key in enumerate(keys):
+        out[key] = float(sum(total[k, i] for k in range(len(sim.levels))))
+    for k in range(len(sim.levels)):
+        out[f"mass_level_{k}"] = float(total[k, 5])
+    out["rho_cen"] = centre_density(sim)
+    return out
+
+
+def centre_density(sim) -> float:
+    """grid.diagnostics.centre_density of the finest level over all ranks."""
+    lev = sim.levels[-1]
+    lay = lev.layout
+    s, c = 0.0, 0
+    sl = []
+    for ax in range(3):
+        i0 = int(round(-lev.geometry.origin[ax] / lev.dx))
+        a, b = (0, 1) if (sim.mirror and ax == 2) else (i0 - 1, i0 + 1)
+        a, b = max(a, lay.lo[ax]), min(b, lay.hi[ax])
+        sl.append(slice(a - lay.lo[ax], b - lay.lo[ax]) if b > a else None)
+    if all(x is not None for x in sl):
+        block = lev.active("rho")[tuple(sl)]
+        s, c = float(block.sum()), int(block.size)
+    both = np.array([s, float(c)])
+    sim.dist.comm.Allreduce(sim.dist.MPI.IN_PLACE, both, op=sim.dist.MPI.SUM)
+    return float(both[0] / both[1])
+
+
+def gathered_levels(sim) -> list[Level] | None:
+    """The whole levels on rank 0 (plain arrays, single-rank layout); None elsewhere."""
+    out = []
+    for k, lev in enumerate(sim.levels):
+        arrays = sim.dist.whole_ghosted(k, sim.FIELDS)
+        if sim.dist.rank != 0:
+            continue
+        out.append(Level(lev.geometry, **arrays, ng=lev.ng, ratio=lev.ratio,
+                         corner=lev.corner, start=lev.start))
+    return out if sim.dist.rank == 0 else None
