@@ -34,6 +34,7 @@ step of :mod:`grid.simulation` runs unchanged.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,11 @@ from .distributed_kernels import coarse_face_momentum
 from .levels import STAGGER, VELOCITIES, Level
 from .operators import source_step, sweep_order, transport_sweep
 from .timestep import inverse_time_step
+
+#: Wall seconds spent in exchanges between ranks (DMDA halos, box gathers, plane sums,
+#: the density gathers before the Poisson solve) and the bytes this rank sent in the box
+#: gathers, since the start of the process (GridSimulation.timing reports the seconds).
+COUNTERS = {"seconds": 0.0, "box_bytes": 0}
 
 
 def mpi_comm():
@@ -153,13 +159,22 @@ class BoxExchange:
     def run(self, arrays: dict[str, np.ndarray], origin) -> dict[str, np.ndarray]:
         """Exchange ``arrays`` (this rank's, index ``origin`` at their [0, 0, 0]); returns
         the wanted box of each (NaN where no rank held a value)."""
+        start = time.perf_counter()
+        try:
+            return self._run(arrays, origin)
+        finally:
+            COUNTERS["seconds"] += time.perf_counter() - start
+
+    def _run(self, arrays, origin):
         pieces = []
-        for box in self.send:
+        for q, box in enumerate(self.send):
             if box is None:
                 pieces.append(None)
             else:
                 sl = _slices(box, origin)
                 pieces.append({k: np.ascontiguousarray(a[sl]) for k, a in arrays.items()})
+                if q != self.comm.Get_rank():
+                    COUNTERS["box_bytes"] += sum(p.nbytes for p in pieces[-1].values())
         got = self.comm.alltoall(pieces)
         if self.want is None:
             return {}
@@ -172,6 +187,12 @@ class BoxExchange:
             for k, a in piece.items():
                 out[k][sl] = a
         return out
+
+
+def _timed_exchange(lev: Level, name: str) -> None:
+    start = time.perf_counter()
+    lev.exchange(name)
+    COUNTERS["seconds"] += time.perf_counter() - start
 
 
 class Distributed:
@@ -277,7 +298,7 @@ class Distributed:
                 ex = self._prolong[k]
                 blocks = ex.run({n: getattr(parent, n) for n in names}, parent.layout.lo)
             for name in names:
-                lev.exchange(name)
+                _timed_exchange(lev, name)
                 arr = getattr(lev, name)
                 stag = STAGGER[name]
                 if k > 0:
@@ -315,7 +336,9 @@ class Distributed:
                 avg = plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
                 c = [lay.lo[a] // r for a in t]
                 full[c[0]:c[0] + avg.shape[0], c[1]:c[1] + avg.shape[1]] = avg
+            start = time.perf_counter()
             self.comm.Allreduce(self.MPI.IN_PLACE, full, op=self.MPI.SUM)
+            COUNTERS["seconds"] += time.perf_counter() - start
             out[name] = full
         return out
 
@@ -390,7 +413,7 @@ class Distributed:
         averages its own cells, the parent's owners receive the averages they cover."""
         levels = self.levels
         for lev in levels[1:]:
-            lev.exchange("rho")  # the face densities below read the neighbours' cells
+            _timed_exchange(lev, "rho")  # the face densities below read the neighbours' cells
         for k in range(len(levels) - 1, 0, -1):
             child, parent = levels[k], levels[k - 1]
             lay, r, g = child.layout, child.ratio, child.ng
@@ -407,7 +430,7 @@ class Distributed:
             if ex.want is not None:
                 self._apply_restriction(parent, child, ex.want, got)
             if k - 1 > 0:
-                parent.exchange("rho")
+                _timed_exchange(parent, "rho")
 
     def _apply_restriction(self, parent: Level, child: Level, want, got) -> None:
         play, g = parent.layout, parent.ng
@@ -498,8 +521,6 @@ def step(sim, t_stop: float):
     """One global step of every level (GridSimulation.step on distributed levels).
 
     Returns the wall times (t0, t1, t2, t3) of its parts for the solver's profile."""
-    import time
-
     dist = sim.dist
     t0 = time.perf_counter()
     dt = min(time_step(sim), t_stop - sim.t)

@@ -232,9 +232,13 @@ class GridSimulation(Solver):
         """The global step on levels spread over several ranks (grid.distributed)."""
         from . import distributed
 
+        comm0 = distributed.COUNTERS["seconds"]
         _, (t0, t1, t2, t3) = distributed.step(self, t_stop)
         self._solve_gravity()
         tm = self.timing
+        # a part of the transport and gravity times, not a separate one
+        tm["exchange_seconds"] = (tm.get("exchange_seconds", 0.0)
+                                  + distributed.COUNTERS["seconds"] - comm0)
         tm["time_step_seconds"] += t1 - t0
         tm["source_seconds"] += t2 - t1
         tm["transport_seconds"] += t3 - t2
