@@ -352,7 +352,7 @@ class Distributed:
         parent, child = self.levels[k], self.levels[k + 1]
         play, g = parent.layout, parent.ng
         lo = [int(s) for s in child.start]  # ghosted-global parent indices
-        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        hi = [s + m // child.ratio for s, m in zip(lo, child.geometry.shape)]
         cell = lo[axis] - 1 if side == "lo" else hi[axis]
         face = lo[axis] if side == "lo" else hi[axis]
         own = [(play.lo[a] + g, play.hi[a] + g) for a in range(3)]
@@ -435,7 +435,7 @@ class Distributed:
     def _apply_restriction(self, parent: Level, child: Level, want, got) -> None:
         play, g = parent.layout, parent.ng
         first = [int(s) - g for s in child.start]
-        foot = [m // child.ratio for m in child.n]
+        foot = [m // child.ratio for m in child.geometry.shape]
         # owned parent cells under the child, in footprint coordinates
         own_lo = [max(0, play.lo[a] - first[a]) for a in range(3)]
         own_hi = [min(foot[a], play.hi[a] - first[a]) for a in range(3)]

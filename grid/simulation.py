@@ -481,6 +481,15 @@ class GridSimulation(Solver):
                 out["ksp_its"] = "/".join(its)
         return out
 
+    def snapshot_nbytes(self) -> int:
+        """Bytes of a snapshot (the checkpoint's size; on several ranks counted from the
+        level shapes, since gathering the state for it would be a collective call)."""
+        if self.dist is None:
+            return super().snapshot_nbytes()
+        cells = sum(int(np.prod([n + 2 * lev.ng for n in lev.geometry.shape]))
+                    for lev in self.levels)
+        return 8 * cells * (len(self.FIELDS) + 1)
+
     def write_snapshot(self, path, attrs: dict[str, Any]) -> None:
         """HDF5 snapshot (grid.snapshot)."""
         from .snapshot import write_snapshot

@@ -4,15 +4,18 @@ A small bb93 hierarchy (16^3 base with mirror, two 16x16x8 subgrids) runs to 0.0
 on one rank and on two; every series row of the two runs must agree to round-off, and a
 run checkpointed on two ranks must resume on one.
 
-Bound (RTOL = 1e-8 on rho_max, rho_cen, mass and the energies): the two runs do the same
-arithmetic on the same cell values except (i) the order in which the reductions add
-their per-rank parts (mass, energies, outflow: differences of order 1e-16 per sum) and
-(ii) the inner products of PETSc's conjugate gradients, summed over two ranks, which
-can move the iterate by round-off and at most change where CG stops; the stopping test
-is rtol = 1e-8 (grid.poisson.RTOL), so the two potentials agree to that level, and a
-potential error eps changes the density within a few steps by a fraction of order
-eps (dt^2 |grad phi| / dx < 1 per step by the acceleration limit of grid.timestep).
-Measured differences are far smaller (docs/scaling.md).
+Bound (RTOL = 1e-6 on rho_max, rho_cen, mass and the energies; the last time step
+is not compared, being clipped to the output time, a difference of nearly equal times): the
+hydrodynamics of the two runs is the same arithmetic on the same cell values (checked bit
+for bit in tests/test_grid_distributed.py); the mass and energy sums add their per-rank
+parts in another order (1e-16).  The Poisson solve differs: on two ranks the SOR smoother
+of the multigrid V-cycle is rank-local and the coarsest level is solved redundantly, so
+CG takes other iterates to the same stopping test, a relative residual of rtol = 1e-8
+(grid.poisson.RTOL).  The relative error of the potential is at most kappa * rtol, kappa
+the condition number of the 7-point operator, about (2 n / pi)^2 = 100 on these 16-cell
+levels: 1e-6.  Over these few steps a potential error changes the velocities by dt times
+its gradient and the densities by less (the acceleration limit of grid.timestep keeps
+dt^2 |grad phi| / dx below 1), so 1e-6 bounds the series too.
 
 The test starts ``mpiexec`` itself; it is skipped only when there is no ``mpiexec`` or
 MPI cannot start two processes here (it fails when petsc4py was built without MPI,
@@ -31,11 +34,15 @@ import numpy as np
 import pytest
 import xarray as xr
 
-RTOL = 1e-8
+RTOL = 1e-6
 SETTINGS = ["grid.base_cells=16", "grid.levels=2", "grid.sub_nx=16", "grid.sub_ny=16",
             "grid.sub_nz=8", "grid.mirror_z=true", "output.every=0.01",
             "output.snapshot_every=0.01", "output.checkpoint_every_tff=0.01"]
-COMPARED = ("rho_max", "rho_cen", "mass", "e_kin", "e_grav", "e_therm", "cfl_dt")
+COMPARED = ("rho_max", "rho_cen", "mass", "e_kin", "e_grav", "e_therm")
+#: Face velocities of the snapshots: a potential error of 1e-6 |phi| that varies from
+#: cell to cell has a gradient up to 2e-6 |phi| / dx, while |v| ~ t |grad phi| ~
+#: t |phi| / (8 dx) here (the cloud spans 8 cells of each level): 2 * 8 * RTOL.
+V_RTOL = 16 * RTOL
 BIN = Path(sys.executable).parent
 
 
@@ -45,11 +52,12 @@ def _mpiexec() -> str:
         pytest.skip("no mpiexec on PATH (make setup installs MPICH)")
     try:
         out = subprocess.run([exe, "-n", "2", sys.executable, "-c",
-                              "from mpi4py import MPI; print(MPI.COMM_WORLD.Get_size())"],
+                              "from mpi4py import MPI; c = MPI.COMM_WORLD; n = c.allreduce(1); "
+                              "c.Get_rank() == 0 and print(n)"],
                              capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
         pytest.skip(f"MPI cannot start two processes here: {exc}")
-    if out.returncode != 0 or out.stdout.split() != ["2", "2"]:
+    if out.returncode != 0 or out.stdout.split() != ["2"]:
         pytest.skip(f"MPI cannot start two processes here: {out.stderr.strip()[-300:]}")
     return exe
 
@@ -116,7 +124,8 @@ def test_snapshot_of_two_ranks_is_the_whole_hierarchy(runs):
                 x, y = f1[f"level_{k:02d}/{name}"][...], f2[f"level_{k:02d}/{name}"][...]
                 assert x.shape == y.shape
                 scale = np.max(np.abs(x))
-                assert np.max(np.abs(x - y)) <= RTOL * scale, (k, name)
+                bound = V_RTOL if name.startswith("v") else RTOL
+                assert np.max(np.abs(x - y)) <= bound * scale, (k, name)
 
 
 def test_checkpoint_of_two_ranks_resumes_on_one(runs, tmp_path):
