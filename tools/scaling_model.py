@@ -90,13 +90,13 @@ def main() -> None:
     kw = dict(t_cell=a.t_cell, t_rep=a.t_rep, alpha=a.alpha, beta=a.beta)
     ranks = (1, 64, 128, 256, 512, 1024)
     cases = [("1e8 cells: base 368, 4 subgrids 368^2x184 (mirror)", hierarchy(368, 368, 4), 368, 4),
-             ("1e8 cells: base 256, 6 subgrids 400^2x200 (mirror)", hierarchy(256, 400, 6), 256, 6)]
+             ("1e8 cells: base 256, 5 subgrids 320^2x160 (mirror)", hierarchy(256, 320, 5), 256, 5)]
     for title, levels, base, nlev in cases:
         steps = steps_to_collapse(base, nlev)
         print(f"\n{title}: {sum(levels):.3g} cells, ~{steps:.0f} steps to 1.29 t_ff")
         print("ranks | s/step as built | s/step distributed gravity | hours to 1.29 t_ff "
               "(as built / distributed) | efficiency (distributed)")
-        t1 = step_time(levels, 1, **kw)[0]
+        t1 = step_time(levels, 1, distributed_gravity=True, **kw)[0]
         for P in ranks:
             t_a, _ = step_time(levels, P, **kw)
             t_b, parts = step_time(levels, P, distributed_gravity=True, **kw)
