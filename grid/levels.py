@@ -142,7 +142,7 @@ class DMDAFields:
         self.layout = None
         local = tuple(shape)
         if comm.getSize() > 1 or os.environ.get(FORCE_DISTRIBUTED) == "1":
-            from .distributed import layout_of
+            from .layout import layout_of
 
             self.layout = layout_of(self.da, shape, ng)
             local = self.layout.shape
@@ -169,7 +169,7 @@ def _ownership(shape, kinds, ng: int, unit: int, comm):
     axes and every range a multiple of ``unit`` (grid.distributed.balanced_ranges)."""
     from petsc4py import PETSc
 
-    from .distributed import balanced_ranges
+    from .layout import balanced_ranges
 
     probe = PETSc.DMDA().create(dim=3, dof=1, sizes=tuple(reversed(shape)),
                                 boundary_type=kinds, stencil_width=ng,
