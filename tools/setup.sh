@@ -70,10 +70,19 @@ mkdir -p "$WHEELS"
 export PIP_FIND_LINKS="$WHEELS${PIP_FIND_LINKS:+ $PIP_FIND_LINKS}"
 "$VPY" -m pip install -q --upgrade pip setuptools wheel
 
-WHEEL_GLOBS=(petsc-"$PETSC_VERSION"-*.whl petsc4py-"$PETSC_VERSION"-*.whl mpi4py-"$MPI4PY_VERSION"-*.whl)
-have_wheels() { (cd "$1" 2>/dev/null && ls "${WHEEL_GLOBS[@]}" >/dev/null 2>&1); }
+# Patterns kept literal here (quoted) and matched inside the folder they are looked up in.
+WHEEL_GLOBS=("petsc-$PETSC_VERSION-*.whl" "petsc4py-$PETSC_VERSION-*.whl" "mpi4py-$MPI4PY_VERSION-*.whl")
+have_wheels() {
+    local p
+    for p in "${WHEEL_GLOBS[@]}"; do compgen -G "$1/$p" >/dev/null || return 1; done
+}
+copy_wheels() {
+    local p
+    for p in "${WHEEL_GLOBS[@]}"; do cp "$1"/$p "$2"/; done
+}
 if ! have_wheels "$WHEELS" && have_wheels "$USER_WHEELS"; then
-    (cd "$USER_WHEELS" && cp "${WHEEL_GLOBS[@]}" "$WHEELS"/)
+    echo "setup: PETSc, petsc4py and mpi4py wheels from $USER_WHEELS"
+    copy_wheels "$USER_WHEELS" "$WHEELS"
 fi
 if ! have_wheels "$WHEELS"; then
     echo "setup: building PETSc $PETSC_VERSION, petsc4py and mpi4py with MPICH (5-15 minutes, once)"
@@ -89,7 +98,7 @@ if ! have_wheels "$WHEELS"; then
     "$VPY" -m pip install --no-cache-dir --force-reinstall --no-deps "$WHEELS"/petsc-"$PETSC_VERSION"-*.whl
     "$VPY" -m pip wheel --no-cache-dir --no-build-isolation --no-deps -w "$WHEELS" "petsc4py==$PETSC_VERSION"
     "$VPY" -m pip wheel --no-cache-dir --no-binary mpi4py --no-deps -w "$WHEELS" "mpi4py==$MPI4PY_VERSION"
-    mkdir -p "$USER_WHEELS" && (cd "$WHEELS" && cp "${WHEEL_GLOBS[@]}" "$USER_WHEELS"/) || true
+    mkdir -p "$USER_WHEELS" && copy_wheels "$WHEELS" "$USER_WHEELS" || true
 fi
 
 "$VPY" -m pip install -q --no-cache-dir --no-deps --force-reinstall \
