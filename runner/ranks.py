@@ -33,6 +33,36 @@ def barrier() -> None:
         MPI.COMM_WORLD.Barrier()
 
 
+class abort_on_error:
+    """Context manager: an unexpected exception that escapes on one of several ranks aborts
+    them all (MPI_Abort) after printing its traceback, instead of leaving the other ranks
+    waiting in a collective call for ever.  ``expected`` exceptions (which every rank
+    raises together and the caller handles) pass; nothing happens on one rank."""
+
+    def __init__(self, expected: tuple[type[BaseException], ...] = ()):
+        self.expected = expected
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if (exc_type is None or rank_and_size()[1] == 1
+                or issubclass(exc_type, (SystemExit, *self.expected))):
+            return False
+        import sys
+        import traceback
+
+        rank = rank_and_size()[0]
+        print(f"sphgrid: rank {rank}: unhandled {exc_type.__name__}; aborting every rank",
+              file=sys.stderr)
+        traceback.print_exception(exc_type, exc, tb, file=sys.stderr)
+        sys.stderr.flush()
+        from mpi4py import MPI
+
+        MPI.COMM_WORLD.Abort(1)
+        return False
+
+
 class NullWriter:
     """Stands in for :class:`cases.runfolder.RunWriter` on ranks other than 0: keeps the
     rows (the run loop reads the last one) and writes nothing."""
@@ -51,7 +81,7 @@ class NullWriter:
     def log(self, message: str) -> None:
         pass
 
-    def append(self, row: dict[str, float], flush: bool | None = None) -> None:
+    def append(self, row: dict[str, float], flush: bool | None = None, sinks=None) -> None:
         self.rows.append(row)
 
     def flush(self) -> None:

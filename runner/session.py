@@ -15,7 +15,7 @@ from cases.solver import SolverEntry
 from cases.spec import CaseSpec
 
 from .loop import RunInterrupted, run_simulation
-from .ranks import NullWriter, barrier, rank_and_size
+from .ranks import NullWriter, abort_on_error, barrier, rank_and_size
 
 EXIT_FAILED = 1
 
@@ -139,8 +139,9 @@ def run_case(entry: SolverEntry, spec: CaseSpec, out: Path, *, until: float | No
         return out
 
     try:
-        summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream,
-                                 resume=driver, stop_at_guard=stop_at_guard, entry=entry)
+        with abort_on_error((RunInterrupted, NumericalFailure, CheckpointError, OSError)):
+            summary = run_simulation(sim, writer, spec, until_tff=until, stream=stream,
+                                     resume=driver, stop_at_guard=stop_at_guard, entry=entry)
     except RunInterrupted as exc:
         where = f"checkpoint {Path(exc.checkpoint).name}" if exc.checkpoint else "no checkpoint"
         writer.close("interrupted", f"{exc} at t/t_ff = {sim.t / t_tff:.4f}, {where}", cost())
