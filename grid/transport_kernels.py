@@ -18,11 +18,22 @@ Stone & Norman 1992, Section 4.1 and eqs. 50-58):
 All arrays are cell-shaped with ghosts (ZEUS convention: v_x[i, j, k] sits on the lower
 x-face of cell i).  Index ranges ``lo``/``hi`` are half-open and chosen by the caller
 (:mod:`grid.simulation`); the kernels trust them.
+
+The loops index with unsigned integers (:func:`unsigned3`): numba then emits no
+negative-index wraparound, whose per-access select turned the shifted loads of the
+inner loops into gathers (about 10x slower, docs/grid.md, *Performance notes*).  Every
+index the callers' ranges produce is >= 0, so the arithmetic is unchanged.
 """
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import njit, prange, uint64
+
+
+@njit(cache=True, inline="always")
+def unsigned3(t):
+    """An index triple (offsets or a range bound, all >= 0) as unsigned integers."""
+    return uint64(t[0]), uint64(t[1]), uint64(t[2])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -54,12 +65,16 @@ def upwind_value(qm2, qm1, q0, qp1, courant):
 @njit(cache=True, parallel=True, error_model="numpy")
 def mass_flux(rho, vd, od, dtdx, lo, hi, flux):
     """Mass flux F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of cells in [lo, hi)."""
-    a, b, c = od
-    for i in prange(lo[0], hi[0]):
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
+    a, b, c = unsigned3(od)
+    l0, l1, l2 = unsigned3(lo)
+    u0, u1, u2 = unsigned3(hi)
+    two = uint64(2)
+    for ii in prange(u0 - l0):
+        i = l0 + uint64(ii)
+        for j in range(l1, u1):
+            for k in range(l2, u2):
                 v = vd[i, j, k]
-                r = upwind_value(rho[i - 2 * a, j - 2 * b, k - 2 * c],
+                r = upwind_value(rho[i - two * a, j - two * b, k - two * c],
                                  rho[i - a, j - b, k - c], rho[i, j, k],
                                  rho[i + a, j + b, k + c], v * dtdx)
                 flux[i, j, k] = r * v
@@ -68,10 +83,13 @@ def mass_flux(rho, vd, od, dtdx, lo, hi, flux):
 @njit(cache=True, parallel=True, error_model="numpy")
 def update_density(rho, flux, od, dtdx, lo, hi, rho_new):
     """rho_new = rho - dt/dx (F[n + od] - F[n]) on cells in [lo, hi) [g/cm^3]."""
-    a, b, c = od
-    for i in prange(lo[0], hi[0]):
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
+    a, b, c = unsigned3(od)
+    l0, l1, l2 = unsigned3(lo)
+    u0, u1, u2 = unsigned3(hi)
+    for ii in prange(u0 - l0):
+        i = l0 + uint64(ii)
+        for j in range(l1, u1):
+            for k in range(l2, u2):
                 rho_new[i, j, k] = rho[i, j, k] - dtdx * (
                     flux[i + a, j + b, k + c] - flux[i, j, k])
 
@@ -89,25 +107,32 @@ def momentum_fluxes(vd, vt1, vt2, flux, od, o1, o2, dtdx, lo, hi, g_flux, h1, h2
     update needs; the extra layer on each side is computed and not used, which keeps
     the loop free of position tests.
     """
-    a, b, c = od
-    a1, b1, c1 = o1
-    a2, b2, c2 = o2
-    for i in prange(lo[0], hi[0]):
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
+    a, b, c = unsigned3(od)
+    a1, b1, c1 = unsigned3(o1)
+    a2, b2, c2 = unsigned3(o2)
+    l0, l1, l2 = unsigned3(lo)
+    u0, u1, u2 = unsigned3(hi)
+    two = uint64(2)
+    for ii in prange(u0 - l0):
+        i = l0 + uint64(ii)
+        for j in range(l1, u1):
+            for k in range(l2, u2):
                 f0 = flux[i, j, k]
                 v0 = vd[i, j, k]
                 vp = vd[i + a, j + b, k + c]
                 v = upwind_value(vd[i - a, j - b, k - c], v0, vp,
-                                 vd[i + 2 * a, j + 2 * b, k + 2 * c], 0.5 * (v0 + vp) * dtdx)
+                                 vd[i + two * a, j + two * b, k + two * c],
+                                 0.5 * (v0 + vp) * dtdx)
                 g_flux[i, j, k] = 0.5 * (f0 + flux[i + a, j + b, k + c]) * v
                 vbar = 0.5 * (vd[i - a1, j - b1, k - c1] + v0)
-                v = upwind_value(vt1[i - 2 * a, j - 2 * b, k - 2 * c], vt1[i - a, j - b, k - c],
-                                 vt1[i, j, k], vt1[i + a, j + b, k + c], vbar * dtdx)
+                v = upwind_value(vt1[i - two * a, j - two * b, k - two * c],
+                                 vt1[i - a, j - b, k - c], vt1[i, j, k],
+                                 vt1[i + a, j + b, k + c], vbar * dtdx)
                 h1[i, j, k] = 0.5 * (flux[i - a1, j - b1, k - c1] + f0) * v
                 vbar = 0.5 * (vd[i - a2, j - b2, k - c2] + v0)
-                v = upwind_value(vt2[i - 2 * a, j - 2 * b, k - 2 * c], vt2[i - a, j - b, k - c],
-                                 vt2[i, j, k], vt2[i + a, j + b, k + c], vbar * dtdx)
+                v = upwind_value(vt2[i - two * a, j - two * b, k - two * c],
+                                 vt2[i - a, j - b, k - c], vt2[i, j, k],
+                                 vt2[i + a, j + b, k + c], vbar * dtdx)
                 h2[i, j, k] = 0.5 * (flux[i - a2, j - b2, k - c2] + f0) * v
 
 
@@ -121,12 +146,15 @@ def _new_velocity(v, rho, rho_new, i, j, k, p, q, r, dflux, dtdx):
 @njit(cache=True, parallel=True, error_model="numpy")
 def sweep_update(vd, vt1, vt2, rho, rho_new, g_flux, h1, h2, od, o1, o2, dtdx, lo, hi):
     """New v_d, v_t1, v_t2 on the active faces [lo, hi) from the sweep's momentum fluxes."""
-    a, b, c = od
-    a1, b1, c1 = o1
-    a2, b2, c2 = o2
-    for i in prange(lo[0], hi[0]):
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
+    a, b, c = unsigned3(od)
+    a1, b1, c1 = unsigned3(o1)
+    a2, b2, c2 = unsigned3(o2)
+    l0, l1, l2 = unsigned3(lo)
+    u0, u1, u2 = unsigned3(hi)
+    for ii in prange(u0 - l0):
+        i = l0 + uint64(ii)
+        for j in range(l1, u1):
+            for k in range(l2, u2):
                 vd[i, j, k] = _new_velocity(vd[i, j, k], rho, rho_new, i, j, k, a, b, c,
                                             g_flux[i, j, k] - g_flux[i - a, j - b, k - c], dtdx)
                 vt1[i, j, k] = _new_velocity(vt1[i, j, k], rho, rho_new, i, j, k, a1, b1, c1,
