@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, uint64
 
 from .transport_kernels import van_leer_slope
 
@@ -42,52 +42,77 @@ def fill_physical(arr: np.ndarray, axis: int, ng: int, side: str, kind: str,
     _fill_side(a, ng, side == "lower", KIND_CODES[kind], staggered)
 
 
+#: _fill_layers modes
+_COPY, _NEGATE, _ZERO = 0, 1, 2
+
+
 @njit(cache=True, error_model="numpy")
 def _fill_side(a, ng, lower, kind, staggered):
-    """Ghosts along the first axis of ``a`` (codes: 0 outflow, 1 reflect, 2 periodic)."""
+    """Ghosts along the first axis of ``a`` (codes: 0 outflow, 1 reflect, 2 periodic).
+
+    Every column a[:, j, k] is filled on its own, layer by layer in the same order; the
+    loops run over the layers outside and the last axis inside (:func:`_fill_layers`)."""
     n = a.shape[0] - 2 * ng
-    for j in range(a.shape[1]):
-        for k in range(a.shape[2]):
-            if kind == 2:
-                if lower:
-                    for m in range(ng):
-                        a[m, j, k] = a[n + m, j, k]
-                else:
-                    for m in range(ng):
-                        a[ng + n + m, j, k] = a[ng + m, j, k]
-            elif kind == 0:
-                if lower:
-                    if staggered:
-                        a[ng, j, k] = min(a[ng + 1, j, k], 0.0)
-                    for m in range(ng):
-                        a[m, j, k] = a[ng, j, k]
-                else:
-                    top = ng + n
-                    if staggered:
-                        a[top, j, k] = max(a[top - 1, j, k], 0.0)
-                        for m in range(top + 1, 2 * ng + n):
-                            a[m, j, k] = a[top, j, k]
-                    else:
-                        for m in range(top, 2 * ng + n):
-                            a[m, j, k] = a[top - 1, j, k]
+    top = ng + n
+    if kind == 2:
+        if lower:
+            _fill_layers(a, 0, 1, n, 1, ng, _COPY)
+        else:
+            _fill_layers(a, top, 1, ng, 1, ng, _COPY)
+    elif kind == 0:
+        if lower:
+            if staggered:
+                _clamp_face(a, ng, ng + 1, True)
+            _fill_layers(a, 0, 1, ng, 0, ng, _COPY)
+        elif staggered:
+            _clamp_face(a, top, top - 1, False)
+            _fill_layers(a, top + 1, 1, top, 0, ng - 1, _COPY)
+        else:
+            _fill_layers(a, top, 1, top - 1, 0, ng, _COPY)
+    else:
+        if lower:
+            if staggered:
+                _fill_layers(a, ng, 1, ng, 0, 1, _ZERO)  # the face on the mirror plane
+                _fill_layers(a, ng - 1, -1, ng + 1, 1, ng, _NEGATE)
             else:
-                if lower:
-                    if staggered:
-                        a[ng, j, k] = 0.0
-                        for m in range(1, ng + 1):
-                            a[ng - m, j, k] = -a[ng + m, j, k]
-                    else:
-                        for m in range(ng):
-                            a[ng - 1 - m, j, k] = a[ng + m, j, k]
+                _fill_layers(a, ng - 1, -1, ng, 1, ng, _COPY)
+        elif staggered:
+            _fill_layers(a, top, 1, top, 0, 1, _ZERO)
+            _fill_layers(a, top + 1, 1, top - 1, -1, ng - 1, _NEGATE)
+        else:
+            _fill_layers(a, top, 1, top - 1, -1, ng, _COPY)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _clamp_face(a, face, inner, lower):
+    """a[face] = min(a[inner], 0) (lower) or max(a[inner], 0): no inflow through it."""
+    f = uint64(face)
+    m = uint64(inner)
+    for j in range(uint64(a.shape[1])):
+        for k in range(uint64(a.shape[2])):
+            x = a[m, j, k]
+            a[f, j, k] = min(x, 0.0) if lower else max(x, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fill_layers(a, dst, ddir, src, sdir, count, mode):
+    """For m = 0 .. count - 1 in turn: a[dst + ddir m] = a[src + sdir m] (mode _COPY),
+    its negative (_NEGATE) or 0 (_ZERO), along the first axis (ddir, sdir in -1, 0, 1).
+
+    Unsigned indices (every layer index is >= 0), as in :mod:`grid.transport_kernels`.
+    """
+    for mm in range(count):
+        m = uint64(mm)
+        d = uint64(dst) + m if ddir > 0 else uint64(dst) - m
+        s = uint64(src) + m if sdir > 0 else (uint64(src) - m if sdir < 0 else uint64(src))
+        for j in range(uint64(a.shape[1])):
+            for k in range(uint64(a.shape[2])):
+                if mode == _COPY:
+                    a[d, j, k] = a[s, j, k]
+                elif mode == _NEGATE:
+                    a[d, j, k] = -a[s, j, k]
                 else:
-                    top = ng + n
-                    if staggered:
-                        a[top, j, k] = 0.0
-                        for m in range(1, ng):
-                            a[top + m, j, k] = -a[top - m, j, k]
-                    else:
-                        for m in range(ng):
-                            a[top + m, j, k] = a[top - 1 - m, j, k]
+                    a[d, j, k] = 0.0
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -16,9 +16,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, uint64
 
 from .heating import effective_pressure
+from .transport_kernels import unsigned3
 
 #: Fraction of sqrt(dx / |g|) allowed per step (times the Courant number).
 GRAVITY_DT_FACTOR = 0.2
@@ -26,29 +27,34 @@ GRAVITY_DT_FACTOR = 0.2
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def inverse_time_step(rho, vx, vy, vz, phi, eos, heat, c_visc, dx, lo, hi):
-    """max over zones in [lo, hi) of 1/dt_cfl, 1/dt_visc and 1/dt_grav [1/s] (Courant 1)."""
-    n0 = hi[0] - lo[0]
+    """max over zones in [lo, hi) of 1/dt_cfl, 1/dt_visc and 1/dt_grav [1/s] (Courant 1).
+
+    Unsigned indices, as in :mod:`grid.transport_kernels`."""
+    l0, l1, l2 = unsigned3(lo)
+    u0, u1, u2 = unsigned3(hi)
+    one = uint64(1)
+    n0 = u0 - l0
     out = np.zeros(n0)
     for ii in prange(n0):
-        i = lo[0] + ii
+        i = l0 + uint64(ii)
         m = 0.0
         amax = 0.0
-        for j in range(lo[1], hi[1]):
-            for k in range(lo[2], hi[2]):
+        for j in range(l1, u1):
+            for k in range(l2, u2):
                 r = rho[i, j, k]
                 c = math.sqrt(effective_pressure(r, eos, heat) / r)
-                v = max(abs(vx[i, j, k]), abs(vx[i + 1, j, k]), abs(vy[i, j, k]),
-                        abs(vy[i, j + 1, k]), abs(vz[i, j, k]), abs(vz[i, j, k + 1]))
+                v = max(abs(vx[i, j, k]), abs(vx[i + one, j, k]), abs(vy[i, j, k]),
+                        abs(vy[i, j + one, k]), abs(vz[i, j, k]), abs(vz[i, j, k + one]))
                 inv = (c + v) / dx
-                dv = min(vx[i + 1, j, k] - vx[i, j, k], vy[i, j + 1, k] - vy[i, j, k],
-                         vz[i, j, k + 1] - vz[i, j, k])
+                dv = min(vx[i + one, j, k] - vx[i, j, k], vy[i, j + one, k] - vy[i, j, k],
+                         vz[i, j, k + one] - vz[i, j, k])
                 if dv < 0.0:
                     inv = max(inv, 4.0 * c_visc * -dv / dx)
                 if inv > m:
                     m = inv
                 p0 = phi[i, j, k]
-                acc = max(abs(p0 - phi[i - 1, j, k]), abs(p0 - phi[i, j - 1, k]),
-                          abs(p0 - phi[i, j, k - 1]))
+                acc = max(abs(p0 - phi[i - one, j, k]), abs(p0 - phi[i, j - one, k]),
+                          abs(p0 - phi[i, j, k - one]))
                 if acc > amax:
                     amax = acc
         out[ii] = max(m, math.sqrt(amax) / dx / GRAVITY_DT_FACTOR)  # sqrt(|g| / dx) / f
