@@ -43,10 +43,8 @@ def transport_sweep(lev: Level, axis: int, dt: float) -> float:
     lo = np.full(3, g - 1, dtype=np.int64)
     hi = np.array([g + m for m in n], dtype=np.int64)
     hi[axis] += 1
-    tk.mass_flux(lev.rho, vd, od, dtdx, lo, hi, s["flux"])
-    hi_rho = hi.copy()
-    hi_rho[axis] -= 1
-    tk.update_density(lev.rho, s["flux"], od, dtdx, lo, hi_rho, s["rho_new"])
+    # and the new density on [g-1, g+n) (the last d-face row closes the last cell)
+    tk.mass_flux_density(lev.rho, vd, axis, dtdx, lo, hi, s["flux"], s["rho_new"])
     lo_a, hi_a = lev.bounds()
     lo_m = lo_a.copy()
     lo_m[axis] -= 1

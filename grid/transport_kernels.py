@@ -62,36 +62,60 @@ def upwind_value(qm2, qm1, q0, qp1, courant):
     return up if courant >= 0.0 else down
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def mass_flux(rho, vd, od, dtdx, lo, hi, flux):
-    """Mass flux F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of cells in [lo, hi)."""
-    a, b, c = unsigned3(od)
-    l0, l1, l2 = unsigned3(lo)
-    u0, u1, u2 = unsigned3(hi)
+@njit(cache=True, inline="always", error_model="numpy")
+def _flux_row(rho, vd, i, j, a, b, c, dtdx, k0, k1, flux):
+    """F = rho* v_d on the lower d-faces of cells (i, j, k0 .. k1 - 1)."""
     two = uint64(2)
-    for ii in prange(u0 - l0):
-        i = l0 + uint64(ii)
-        for j in range(l1, u1):
-            for k in range(l2, u2):
-                v = vd[i, j, k]
-                r = upwind_value(rho[i - two * a, j - two * b, k - two * c],
-                                 rho[i - a, j - b, k - c], rho[i, j, k],
-                                 rho[i + a, j + b, k + c], v * dtdx)
-                flux[i, j, k] = r * v
+    for k in range(k0, k1):
+        v = vd[i, j, k]
+        r = upwind_value(rho[i - two * a, j - two * b, k - two * c],
+                         rho[i - a, j - b, k - c], rho[i, j, k],
+                         rho[i + a, j + b, k + c], v * dtdx)
+        flux[i, j, k] = r * v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _density_row(rho, flux, i, j, a, b, c, dtdx, k0, k1, rho_new):
+    """rho_new = rho - dt/dx (F[n + od] - F[n]) on cells (i, j, k0 .. k1 - 1)."""
+    for k in range(k0, k1):
+        rho_new[i, j, k] = rho[i, j, k] - dtdx * (flux[i + a, j + b, k + c] - flux[i, j, k])
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def update_density(rho, flux, od, dtdx, lo, hi, rho_new):
-    """rho_new = rho - dt/dx (F[n + od] - F[n]) on cells in [lo, hi) [g/cm^3]."""
-    a, b, c = unsigned3(od)
+def mass_flux_density(rho, vd, axis, dtdx, lo, hi, flux, rho_new):
+    """The mass flux and the new density of one sweep along ``axis``, in one pass.
+
+    F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of the cells in [lo, hi), and
+    rho_new = rho - dt/dx (F[n + od] - F[n]) [g/cm^3] on the cells of [lo, hi) but the
+    last along d (whose upper face is outside).  Each thread takes whole lines along d
+    (across: the prange axis), so a row of fluxes is differenced while it is still in
+    cache: along x and y the new density of row n - od follows the fluxes of row n;
+    along z (the contiguous axis) the density follows the fluxes within the row.
+    """
     l0, l1, l2 = unsigned3(lo)
     u0, u1, u2 = unsigned3(hi)
-    for ii in prange(u0 - l0):
-        i = l0 + uint64(ii)
-        for j in range(l1, u1):
-            for k in range(l2, u2):
-                rho_new[i, j, k] = rho[i, j, k] - dtdx * (
-                    flux[i + a, j + b, k + c] - flux[i, j, k])
+    one = uint64(1)
+    zero = uint64(0)
+    if axis == 0:
+        for jj in prange(u1 - l1):
+            j = l1 + uint64(jj)
+            for i in range(l0, u0):
+                _flux_row(rho, vd, i, j, one, zero, zero, dtdx, l2, u2, flux)
+                if i > l0:
+                    _density_row(rho, flux, i - one, j, one, zero, zero, dtdx, l2, u2, rho_new)
+    elif axis == 1:
+        for ii in prange(u0 - l0):
+            i = l0 + uint64(ii)
+            for j in range(l1, u1):
+                _flux_row(rho, vd, i, j, zero, one, zero, dtdx, l2, u2, flux)
+                if j > l1:
+                    _density_row(rho, flux, i, j - one, zero, one, zero, dtdx, l2, u2, rho_new)
+    else:
+        for ii in prange(u0 - l0):
+            i = l0 + uint64(ii)
+            for j in range(l1, u1):
+                _flux_row(rho, vd, i, j, zero, zero, one, dtdx, l2, u2, flux)
+                _density_row(rho, flux, i, j, zero, zero, one, dtdx, l2, u2 - one, rho_new)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
