@@ -21,6 +21,8 @@ import numpy as np
 
 from cases.geometry import LevelGeometry
 
+from .transport_kernels import copy_field
+
 #: Ghost layers: the van Leer flux of the outermost updated ghost cell reaches 3 cells out.
 NG = 3
 
@@ -80,7 +82,7 @@ class Level:
         if self.store is None:
             old, self.rho = self.rho, rho_new
             return old
-        self.rho[...] = rho_new
+        copy_field(self.rho, rho_new)
         return rho_new
 
     def exchange(self, name: str) -> None:

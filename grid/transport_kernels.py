@@ -185,3 +185,13 @@ def sweep_update(vd, vt1, vt2, rho, rho_new, g_flux, h1, h2, od, o1, o2, dtdx, l
                                              h1[i + a, j + b, k + c] - h1[i, j, k], dtdx)
                 vt2[i, j, k] = _new_velocity(vt2[i, j, k], rho, rho_new, i, j, k, a2, b2, c2,
                                              h2[i + a, j + b, k + c] - h2[i, j, k], dtdx)
+
+
+@njit(cache=True, parallel=True)
+def copy_field(dst, src):
+    """dst[...] = src for two 3-D arrays of one shape, on the thread team (a DMDA-held
+    density takes the sweep's new density this way, grid.levels.Level.commit_density)."""
+    for i in prange(src.shape[0]):
+        for j in range(src.shape[1]):
+            for k in range(src.shape[2]):
+                dst[i, j, k] = src[i, j, k]
