@@ -140,6 +140,11 @@ class Grid:
     time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
                               "(each level its own step, docs/grid.md)", kind=str,
                               choices=("global", "subcycle"))
+    time_scheme: str = _f("zeus", "", "zeus (source step, then transport with the old face "
+                          "velocities: first order in dt) | second_order (half source steps "
+                          "around the transport, half-step face densities and velocities in "
+                          "the mass flux; docs/grid.md)", kind=str,
+                          choices=("zeus", "second_order"))
     poisson_tolerance: str = _f("fixed", "", "fixed (rtol 1e-8) | truncation (a tenth of the "
                                 "level's truncation error, docs/poisson.md)", kind=str,
                                 choices=("fixed", "truncation"))

@@ -465,13 +465,13 @@ def step(sim, t_stop: float):
         raise ValueError(f"no time left to step: t = {sim.t}, t_stop = {t_stop}")
     t1 = time.perf_counter()
     for lev, heat in zip(sim.levels, sim.heat):
-        source_step(lev, dt, sim.eos, heat, sim.viscosity)
+        source_step(lev, sim.opening_kick * dt, sim.eos, heat, sim.viscosity)
     t2 = time.perf_counter()
     for m, axis in enumerate(sweep_order(sim.steps)):
         dist.fill_ghosts(VELOCITIES if m == 0 else ("rho", *VELOCITIES))
         fluxes = []
         for k, lev in enumerate(sim.levels):
-            transport_sweep(lev, axis, dt)
+            transport_sweep(lev, axis, dt, sim.compression)
             fluxes.append(dist.boundary_fluxes(k, axis))
             if k == 0:
                 sim.mass_outflow += (dist.boundary_outflow(axis, dt)

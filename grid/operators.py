@@ -29,9 +29,12 @@ def source_step(lev: Level, dt: float, eos: np.ndarray, heat: np.ndarray,
                   lev.phi, dt, lev.dx, lo, hi)
 
 
-def transport_sweep(lev: Level, axis: int, dt: float) -> float:
+def transport_sweep(lev: Level, axis: int, dt: float, compression: float = 0.0) -> float:
     """Advect density and momenta of one level along ``axis``; return the mass flux
-    through the level's outer faces along that axis, (out - in) dt dA [g]."""
+    through the level's outer faces along that axis, (out - in) dt dA [g].
+
+    ``compression``: 1 to advance the face densities by their half-step compression
+    (second order in time, :func:`grid.transport_kernels.mass_flux`), 0 not to."""
     s = lev.scratch
     g = lev.ng
     n = lev.n
@@ -43,7 +46,7 @@ def transport_sweep(lev: Level, axis: int, dt: float) -> float:
     lo = np.full(3, g - 1, dtype=np.int64)
     hi = np.array([g + m for m in n], dtype=np.int64)
     hi[axis] += 1
-    tk.mass_flux(lev.rho, vd, od, dtdx, lo, hi, s["flux"])
+    tk.mass_flux(lev.rho, vd, od, dtdx, lo, hi, compression, s["flux"])
     hi_rho = hi.copy()
     hi_rho[axis] -= 1
     tk.update_density(lev.rho, s["flux"], od, dtdx, lo, hi_rho, s["rho_new"])

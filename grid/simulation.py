@@ -9,11 +9,15 @@ builds one from a case spec (levels from :mod:`cases.geometry`, fields from
 A global step of size dt on every level (the finest level's dx sets dt):
 
 1. ghosts of all levels (base from the physical boundaries, children from the parent);
-2. source step on every level (pressure, viscosity, gravity from phi);
+2. source step on every level (pressure, viscosity, gravity from phi), over dt
+   (``grid.time_scheme = "zeus"``) or dt / 2 (``"second_order"``);
 3. three transport sweeps, x-y-z on even steps and z-y-x on odd steps, with the ghosts of
    all levels refreshed before each sweep and the parents' mass refluxed at the child
    boundaries after it;
-4. restriction of every child onto its parent, finest first.
+4. restriction of every child onto its parent, finest first;
+5. the Poisson solve for the new density, and with Strang splitting the second half
+   source step with that potential (the state at the end of a step is synchronous:
+   density and velocities at the same time).
 """
 
 from __future__ import annotations
@@ -98,7 +102,8 @@ class GridSimulation(Solver):
                  boundaries=(("outflow", "outflow"),) * 3, gravity: Gravity | None = None,
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
                  gravity_stats: Callable[[], dict] | None = None,
-                 time_refinement: str = "global", sinks: GridSinks | None = None):
+                 time_refinement: str = "global", sinks: GridSinks | None = None,
+                 time_scheme: str = "zeus"):
         self.levels = levels
         self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
@@ -115,6 +120,17 @@ class GridSimulation(Solver):
         if time_refinement not in ("global", "subcycle"):
             raise ValueError(f"time_refinement = {time_refinement!r}: global | subcycle")
         self.time_refinement = time_refinement
+        if time_scheme not in ("zeus", "second_order"):
+            raise ValueError(f"time_scheme = {time_scheme!r}: zeus | second_order")
+        if time_scheme == "second_order" and time_refinement == "subcycle" and len(levels) > 1:
+            raise UserError("grid.time_scheme = 'second_order' needs one step for all levels: "
+                            "use grid.time_refinement = 'global' (or time_scheme 'zeus')")
+        self.time_scheme = time_scheme
+        #: fraction of the step the source step at its start applies (Strang: the other
+        #: half closes the step, with the potential of the new density)
+        self.opening_kick = 0.5 if time_scheme == "second_order" else 1.0
+        #: 1: face densities and velocities of the mass flux advanced by half a step
+        self.compression = 1.0 if time_scheme == "second_order" else 0.0
         if sinks is not None and time_refinement == "subcycle" and len(levels) > 1:
             raise UserError("sinks are not supported with grid.time_refinement = 'subcycle' "
                             "(the sinks move with the global step): use 'global'")
@@ -214,7 +230,7 @@ class GridSimulation(Solver):
             raise ValueError(f"no time left to step: t = {self.t}, t_stop = {t_stop}")
         t1 = time.perf_counter()
         for lev, heat in zip(self.levels, self.heat):
-            source_step(lev, dt, self.eos, heat, self.viscosity)
+            source_step(lev, self.opening_kick * dt, self.eos, heat, self.viscosity)
         if self.sink_system is not None:
             self.sink_system.kick_drift(self.levels, dt, self.t + dt, self.steps + 1)
         t2 = time.perf_counter()
@@ -224,7 +240,7 @@ class GridSimulation(Solver):
                         ("rho", *VELOCITIES))
             fluxes = []
             for k, lev in enumerate(self.levels):
-                out = transport_sweep(lev, axis, dt)
+                out = transport_sweep(lev, axis, dt, self.compression)
                 fluxes.append(boundary_fluxes(self.levels, k, axis))
                 if k == 0:
                     self.mass_outflow += out * (2.0 if self.mirror else 1.0)
@@ -238,11 +254,13 @@ class GridSimulation(Solver):
         if self.sink_system is not None:
             self._sink_accretion_and_creation()
         self._solve_gravity()
+        t4 = time.perf_counter()
+        self._closing_kick(dt)
         tm = self.timing
         tm["time_step_seconds"] += t1 - t0
-        tm["source_seconds"] += t2 - t1
+        tm["source_seconds"] += t2 - t1 + time.perf_counter() - t4
         tm["transport_seconds"] += t3 - t2
-        tm["gravity_seconds"] += time.perf_counter() - t3
+        tm["gravity_seconds"] += t4 - t3
         self._rho_max = max(float(lev.active("rho").max()) for lev in self.levels)
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
@@ -260,21 +278,38 @@ class GridSimulation(Solver):
             restrict(self.levels)
             fill_ghosts(self.levels, self.boundaries)
 
+    def _closing_kick(self, dt: float) -> None:
+        """The second half source step of the second-order scheme (Strang splitting), with
+        the potential just solved for the new density; the velocity ghosts are refilled
+        for the next step's opening half (its viscous pressures read them).  Nothing with
+        the ZEUS scheme."""
+        if self.opening_kick == 1.0:
+            return
+        half = (1.0 - self.opening_kick) * dt
+        for lev, heat in zip(self.levels, self.heat):
+            source_step(lev, half, self.eos, heat, self.viscosity)
+        if self.dist is None:
+            fill_ghosts(self.levels, self.boundaries, names=VELOCITIES)
+        else:
+            self.dist.fill_ghosts(VELOCITIES)
+
     def _distributed_step(self, t_stop: float) -> int:
         """The global step on levels spread over several ranks (grid.distributed)."""
         from . import distributed
 
         comm0 = distributed.COUNTERS["seconds"]
-        _, (t0, t1, t2, t3) = distributed.step(self, t_stop)
+        dt, (t0, t1, t2, t3) = distributed.step(self, t_stop)
         self._solve_gravity()
+        t4 = time.perf_counter()
+        self._closing_kick(dt)
         tm = self.timing
         # a part of the transport and gravity times, not a separate one
         tm["exchange_seconds"] = (tm.get("exchange_seconds", 0.0)
                                   + distributed.COUNTERS["seconds"] - comm0)
         tm["time_step_seconds"] += t1 - t0
-        tm["source_seconds"] += t2 - t1
+        tm["source_seconds"] += t2 - t1 + time.perf_counter() - t4
         tm["transport_seconds"] += t3 - t2
-        tm["gravity_seconds"] += time.perf_counter() - t3
+        tm["gravity_seconds"] += t4 - t3
         self._rho_max = distributed.rho_max(self)
         if self.steps % JEANS_CHECK_EVERY == 0:
             self._check_jeans()
@@ -592,7 +627,7 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
         heating=g.heating, heating_eta=g.heating_eta,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
         gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
-        time_refinement=g.time_refinement, sinks=sinks)
+        time_refinement=g.time_refinement, sinks=sinks, time_scheme=g.time_scheme)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

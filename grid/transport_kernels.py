@@ -52,9 +52,18 @@ def upwind_value(qm2, qm1, q0, qp1, courant):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def mass_flux(rho, vd, od, dtdx, lo, hi, flux):
-    """Mass flux F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of cells in [lo, hi)."""
+def mass_flux(rho, vd, od, dtdx, lo, hi, compression, flux):
+    """Mass flux F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of cells in [lo, hi).
+
+    ``compression`` = 0: F = rho* v_d with rho* the van Leer value and v_d the face
+    velocity at the step's start (Stone & Norman 1992).  = 1: both are advanced by half
+    the step: rho* by the upwind cell's own compression, rho* (1 - dt/2 dv_d/dx) (the
+    divergence term of a Hancock predictor), and v_d by its advection,
+    v_d (1 - dt/2 dv_d/dx) with the centred derivative over the two neighbouring faces;
+    with both the density update of a compressing flow is second order in dt.
+    """
     a, b, c = od
+    h = 0.5 * compression * dtdx
     for i in prange(lo[0], hi[0]):
         for j in range(lo[1], hi[1]):
             for k in range(lo[2], hi[2]):
@@ -62,7 +71,10 @@ def mass_flux(rho, vd, od, dtdx, lo, hi, flux):
                 r = upwind_value(rho[i - 2 * a, j - 2 * b, k - 2 * c],
                                  rho[i - a, j - b, k - c], rho[i, j, k],
                                  rho[i + a, j + b, k + c], v * dtdx)
-                flux[i, j, k] = r * v
+                dv = (v - vd[i - a, j - b, k - c] if v >= 0.0
+                      else vd[i + a, j + b, k + c] - v)
+                vh = v * (1.0 - 0.5 * h * (vd[i + a, j + b, k + c] - vd[i - a, j - b, k - c]))
+                flux[i, j, k] = r * (1.0 - h * dv) * vh
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

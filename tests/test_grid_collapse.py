@@ -7,12 +7,14 @@ CI runs a reduced hierarchy (base 32^3, one 4x subgrid of 32^3, mirror_z); the s
 runs the case as defined (base 64^3 + two subgrids).  Outputs every 0.05 t_ff and at
 t(rho_c = 30 rho0) = 0.913 t_ff.
 
-The 10% is empirical, not derived: measured worst 2.1% (at 0.7 t_ff) on the CI hierarchy
-and 2.8% with base and subgrid of 16 cells, an observed order of 0.45 where a
-consistent scheme should converge.  The cold start has no Courant limit, so the outputs
-set the step, and the update is first order in time: after n equal steps the density
-rise is (1 + 1/n) times the exact one (2.0, 1.5 after one and two steps); that error
-does not shrink with dx.
+The 10% is empirical, not derived: with grid.time_scheme = "zeus" measured worst 2.1%
+(at 0.7 t_ff) on the CI hierarchy and 2.8% with base and subgrid of 16 cells, an observed
+order of 0.45 in dx.  That error is not spatial: it is the sum of two first-order time
+errors of opposite sign (the kick-drift start, after n equal steps a density rise
+(1 + 1/n) times the exact one, and the transport of the compression with the step's
+start values, which lags), and it halves with the Courant number (1.1% at 0.25).  With
+grid.time_scheme = "second_order" the worst error is 0.37% at Courant 0.5 and 0.10% at
+0.25 (tests/test_grid_time_scheme.py checks the order).
 """
 
 from __future__ import annotations
@@ -64,11 +66,14 @@ def collapse_errors(overrides):
     return worst, rows
 
 
-@pytest.mark.parametrize("time_refinement", ["global", "subcycle"])
-def test_uniform_collapse_reduced_hierarchy(time_refinement):
+@pytest.mark.parametrize("time_refinement, split", [("global", "zeus"), ("subcycle", "zeus"),
+                                                    ("global", "second_order")])
+def test_uniform_collapse_reduced_hierarchy(time_refinement, split):
     worst, rows = collapse_errors(["grid.base_cells=32", "grid.levels=1", "grid.sub_nx=32",
                                    "grid.sub_ny=32", "grid.sub_nz=32", "grid.mirror_z=true",
-                                   f"grid.time_refinement={time_refinement}"])
+                                   f"grid.time_refinement={time_refinement}",
+                                   f"grid.time_scheme={split}"])
+    print("worst relative error", worst)
     print("t/t_ff, rho_cen/rho0, exact:", np.round(rows, 3).tolist())
     assert worst < 0.10
 

@@ -24,20 +24,22 @@ SETTINGS = ["grid.base_cells=16", "grid.levels=2", "grid.sub_nx=16", "grid.sub_n
 STEPS = 6
 
 
-def _run(monkeypatch, distributed: bool):
+def _run(monkeypatch, distributed: bool, extra=()):
     from grid import build_solver
 
     monkeypatch.setenv(FORCE_DISTRIBUTED, "1" if distributed else "0")
-    sim = build_solver(load_case("bb93", SETTINGS))
+    sim = build_solver(load_case("bb93", [*SETTINGS, *extra]))
     assert (sim.dist is not None) == distributed
     for _ in range(STEPS):
         sim.step(1e30)
     return sim, sim.diagnostics(), sim.checkpoint_state()
 
 
-def test_distributed_path_is_the_single_rank_step(monkeypatch):
-    one, d1, s1 = _run(monkeypatch, False)
-    dist, d2, s2 = _run(monkeypatch, True)
+@pytest.mark.parametrize("split", ["zeus", "second_order"])
+def test_distributed_path_is_the_single_rank_step(monkeypatch, split):
+    extra = [f"grid.time_scheme={split}"]
+    one, d1, s1 = _run(monkeypatch, False, extra)
+    dist, d2, s2 = _run(monkeypatch, True, extra)
     assert d1 == d2
     assert set(s1) == set(s2)
     for key in s1:

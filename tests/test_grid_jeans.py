@@ -49,7 +49,8 @@ def periodic_gravity(kind: str, geo: LevelGeometry):
     return NestedPoisson([geo], G=G, periodic=True).solve
 
 
-def run_mode(wavelength: float, t_end: float, kind: str, samples: int = 60):
+def run_mode(wavelength: float, t_end: float, kind: str, samples: int = 60,
+             time_scheme: str = "zeus"):
     """Mode amplitude delta(t) of rho = rho0 (1 + A cos kx) in a periodic box of one wavelength."""
     dx = wavelength / N
     geo = LevelGeometry(0, dx, (0.0, 0.0, 0.0), (N, 8, 8), 1)
@@ -60,7 +61,7 @@ def run_mode(wavelength: float, t_end: float, kind: str, samples: int = 60):
     lev = level_from_arrays(geo, rho, z, z, z, ScratchPool())
     sim = GridSimulation([lev], isothermal(CS**2), viscosity=0.1,
                          boundaries=[("periodic", "periodic")] * 3,
-                         gravity=periodic_gravity(kind, geo))
+                         gravity=periodic_gravity(kind, geo), time_scheme=time_scheme)
     times, amps = [0.0], [AMP]
     for m in range(1, samples + 1):
         t_out = t_end * m / samples
