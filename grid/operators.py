@@ -29,9 +29,12 @@ def source_step(lev: Level, dt: float, eos: np.ndarray, heat: np.ndarray,
                   lev.phi, dt, lev.dx, lo, hi)
 
 
-def transport_sweep(lev: Level, axis: int, dt: float) -> float:
+def transport_sweep(lev: Level, axis: int, dt: float, compression: float = 0.0) -> float:
     """Advect density and momenta of one level along ``axis``; return the mass flux
-    through the level's outer faces along that axis, (out - in) dt dA [g]."""
+    through the level's outer faces along that axis, (out - in) dt dA [g].
+
+    ``compression``: 1 to advance the face densities by their half-step compression
+    (second order in time, :func:`grid.transport_kernels._flux_row`), 0 not to."""
     s = lev.scratch
     g = lev.ng
     n = lev.n
@@ -44,7 +47,8 @@ def transport_sweep(lev: Level, axis: int, dt: float) -> float:
     hi = np.array([g + m for m in n], dtype=np.int64)
     hi[axis] += 1
     # and the new density on [g-1, g+n) (the last d-face row closes the last cell)
-    tk.mass_flux_density(lev.rho, vd, axis, dtdx, lo, hi, s["flux"], s["rho_new"])
+    tk.mass_flux_density(lev.rho, vd, axis, dtdx, lo, hi, compression, s["flux"],
+                         s["rho_new"])
     lo_a, hi_a = lev.bounds()
     lo_m = lo_a.copy()
     lo_m[axis] -= 1

@@ -63,15 +63,27 @@ def upwind_value(qm2, qm1, q0, qp1, courant):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _flux_row(rho, vd, i, j, a, b, c, dtdx, k0, k1, flux):
-    """F = rho* v_d on the lower d-faces of cells (i, j, k0 .. k1 - 1)."""
+def _flux_row(rho, vd, i, j, a, b, c, dtdx, h, k0, k1, flux):
+    """F = rho* v_d on the lower d-faces of cells (i, j, k0 .. k1 - 1).
+
+    ``h`` = 0: rho* is the van Leer value and v_d the face velocity at the step's start
+    (Stone & Norman 1992).  ``h`` = dt / (2 dx): both are advanced by half the step, rho*
+    by the upwind cell's own compression, rho* (1 - dt/2 dv_d/dx) (the divergence term
+    of a Hancock predictor), and v_d by its advection, v_d (1 - dt/2 dv_d/dx) with the
+    centred derivative over the face's two neighbours: the density update of a
+    compressing flow is then second order in dt.  With h = 0 the extra factors are
+    exactly 1.
+    """
     two = uint64(2)
     for k in range(k0, k1):
         v = vd[i, j, k]
         r = upwind_value(rho[i - two * a, j - two * b, k - two * c],
                          rho[i - a, j - b, k - c], rho[i, j, k],
                          rho[i + a, j + b, k + c], v * dtdx)
-        flux[i, j, k] = r * v
+        vm = vd[i - a, j - b, k - c]
+        vp = vd[i + a, j + b, k + c]
+        dv = v - vm if v >= 0.0 else vp - v
+        flux[i, j, k] = r * (1.0 - h * dv) * (v * (1.0 - 0.5 * h * (vp - vm)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -82,8 +94,11 @@ def _density_row(rho, flux, i, j, a, b, c, dtdx, k0, k1, rho_new):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def mass_flux_density(rho, vd, axis, dtdx, lo, hi, flux, rho_new):
+def mass_flux_density(rho, vd, axis, dtdx, lo, hi, compression, flux, rho_new):
     """The mass flux and the new density of one sweep along ``axis``, in one pass.
+
+    ``compression``: 0 (the ZEUS mass flux) or 1 (face density and velocity at the half
+    step, :func:`_flux_row`).
 
     F = rho* v_d [g cm^-2 s^-1] on the lower d-faces of the cells in [lo, hi), and
     rho_new = rho - dt/dx (F[n + od] - F[n]) [g/cm^3] on the cells of [lo, hi) but the
@@ -96,25 +111,26 @@ def mass_flux_density(rho, vd, axis, dtdx, lo, hi, flux, rho_new):
     u0, u1, u2 = unsigned3(hi)
     one = uint64(1)
     zero = uint64(0)
+    h = 0.5 * compression * dtdx
     if axis == 0:
         for jj in prange(u1 - l1):
             j = l1 + uint64(jj)
             for i in range(l0, u0):
-                _flux_row(rho, vd, i, j, one, zero, zero, dtdx, l2, u2, flux)
+                _flux_row(rho, vd, i, j, one, zero, zero, dtdx, h, l2, u2, flux)
                 if i > l0:
                     _density_row(rho, flux, i - one, j, one, zero, zero, dtdx, l2, u2, rho_new)
     elif axis == 1:
         for ii in prange(u0 - l0):
             i = l0 + uint64(ii)
             for j in range(l1, u1):
-                _flux_row(rho, vd, i, j, zero, one, zero, dtdx, l2, u2, flux)
+                _flux_row(rho, vd, i, j, zero, one, zero, dtdx, h, l2, u2, flux)
                 if j > l1:
                     _density_row(rho, flux, i, j - one, zero, one, zero, dtdx, l2, u2, rho_new)
     else:
         for ii in prange(u0 - l0):
             i = l0 + uint64(ii)
             for j in range(l1, u1):
-                _flux_row(rho, vd, i, j, zero, zero, one, dtdx, l2, u2, flux)
+                _flux_row(rho, vd, i, j, zero, zero, one, dtdx, h, l2, u2, flux)
                 _density_row(rho, flux, i, j, zero, zero, one, dtdx, l2, u2 - one, rho_new)
 
 
