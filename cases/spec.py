@@ -140,9 +140,12 @@ class Grid:
     time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
                               "(each level its own step, docs/grid.md)", kind=str,
                               choices=("global", "subcycle"))
-    poisson_tolerance: str = _f("fixed", "", "fixed (rtol 1e-8) | truncation (a tenth of the "
-                                "level's truncation error, docs/poisson.md)", kind=str,
+    poisson_tolerance: str = _f("fixed", "", "fixed (grid.poisson_rtol) | truncation (a tenth "
+                                "of the level's truncation error, docs/poisson.md)", kind=str,
                                 choices=("fixed", "truncation"))
+    poisson_rtol: float = _f(1e-8, "", "relative residual ||b - A phi|| / ||b|| of each "
+                             "Poisson solve with poisson_tolerance = fixed (the first solve "
+                             "with truncation)", min=1e-14, max=1e-2)
 
 
 @dataclass(frozen=True)

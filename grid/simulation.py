@@ -565,7 +565,8 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
         log.warning("grid gravity is off: %s", exc)
         return None, None
     solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
-                           tolerance=spec.grid.poisson_tolerance)
+                           tolerance=spec.grid.poisson_tolerance,
+                           rtol=spec.grid.poisson_rtol)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 
