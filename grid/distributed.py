@@ -12,17 +12,20 @@ owns a box of cells ``lo <= i < hi`` (global active indices, per axis) and holds
 Ghosts between ranks of one level come from the DMDA (``globalToLocal``, box stencil,
 :meth:`grid.levels.Level.exchange`); the kernels of :mod:`grid.operators` then run
 unchanged on each rank's local arrays.  What crosses levels goes through
-:class:`BoxExchange`, a point-to-point gather of rectangular sub-blocks
-(``MPI_Alltoall`` of the pieces, mpi4py): each rank asks for one box of another level's
-(or another index space's) data and receives, from every rank whose held box meets it,
-the intersection.  Used for
+:class:`BoxExchange`, a PETSc scatter (``VecScatter``) of rectangular sub-blocks: each
+rank asks for one box of another level's (or another index space's) data and receives,
+from every rank whose held box meets it, the intersection; the index sets come from the
+box geometry, the scatter is built once and run forward at every exchange, and it sends
+messages only between ranks whose boxes meet.  Used for
 
 - child ghosts: the parent's ghosted block under the rank's child block (+ 2 cells);
 - restriction: the child's coarse averages under the rank's owned parent cells (+ 1);
 - gravity: the whole density of each level (the right-hand sides, multipole and face
   interpolation of :mod:`grid.poisson` work on replicated level arrays, the KSP solve
   is distributed);
-- snapshots and checkpoints: whole ghosted levels, to rank 0.
+- snapshots and checkpoints: whole ghosted levels, to rank 0 (that scatter is built at
+  each use and freed after it: it runs once per output, and kept it would hold a
+  whole-level buffer of every field on rank 0 for the run).
 
 The reflux planes (the child's boundary fluxes averaged over parent faces, one plane per
 side) are summed over ranks with ``MPI_Allreduce`` (each entry comes from one rank, so
@@ -72,30 +75,94 @@ def _slices(box, origin):
 
 
 class BoxExchange:
-    """Gather of one rectangular box per rank from data held in boxes over the ranks.
+    """Gather of one rectangular box per rank from data held in boxes over the ranks, by
+    a PETSc scatter.
+
+    The scatter goes from an MPI Vec in which each rank's part is its held box to a
+    sequential Vec per rank holding its wanted box (C order of the box, the fields
+    interleaved: block size = number of fields).  Its index sets come from the box
+    geometry alone: for every cell of the wanted box, the global index of that cell in
+    the held box of the (last) rank that holds it.  The scatter and its two vectors are
+    built at the first :meth:`run` with a given number of fields and reused (a
+    scatter moves only between the ranks whose boxes meet); with ``keep=False`` they
+    are freed after each run (the rare whole-level gathers to one rank, which would
+    otherwise keep a whole-level buffer for the run).
 
     Parameters
     ----------
     comm : mpi4py communicator
+        The communicator PETSc.COMM_WORLD wraps (grid.layout.mpi_comm).
     held : ((lo, hi) per rank)
         The box (in one index space) whose values each rank holds.
     want : (lo, hi) or None
         The box this rank receives (None: nothing).  Collective: every rank builds the
         exchange with its own ``want``.
+    keep : bool
+        Keep the scatter between runs.
     """
 
-    def __init__(self, comm, held, want):
+    def __init__(self, comm, held, want, keep: bool = True):
         self.comm = comm
         rank = comm.Get_rank()
         wants = comm.allgather(want)
         self.held = held[rank]
         self.want = want
-        self.send = [None if w is None else _intersect(self.held, w) for w in wants]
-        self.recv = [None if want is None else _intersect(h, want) for h in held]
+        self.keep = keep
+        sizes = [_size(b) for b in held]
+        self._offset = int(sum(sizes[:rank]))  # this rank's first cell in the held Vec
+        self._n_held = sizes[rank]
+        self._sources = self._source_cells(held, sizes)
+        # cells of this rank's held box that other ranks want (for COUNTERS)
+        self._sent_cells = 0
+        for q, w in enumerate(wants):
+            box = None if w is None or q == rank else _intersect(self.held, w)
+            self._sent_cells += 0 if box is None else _size(box)
+        self._scatters = {}
+
+    def _source_cells(self, held, sizes):
+        """(cells of the wanted box that some rank holds (flat indices of the box), their
+        global cell index in the held Vec)."""
+        if self.want is None:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        shape = _shape(self.want)
+        src = np.full(shape, -1, np.int64)
+        offset = 0
+        for box, size in zip(held, sizes):
+            cut = _intersect(box, self.want)
+            if cut is not None:
+                src[_slices(cut, self.want[0])] = offset + _flat_index(cut, box)
+            offset += size
+        to = np.flatnonzero(src.ravel() >= 0)
+        return to, src.ravel()[to]
+
+    def _scatter(self, nf: int):
+        """(scatter, held Vec, wanted Vec) for ``nf`` fields, built collectively."""
+        if nf in self._scatters:
+            return self._scatters[nf]
+        from petsc4py import PETSc
+
+        comm = PETSc.Comm(self.comm)
+        n_want = 0 if self.want is None else _size(self.want)
+        vec_from = PETSc.Vec().createMPI((nf * self._n_held, PETSc.DECIDE), bsize=nf,
+                                         comm=comm)
+        if vec_from.getOwnershipRange()[0] != nf * self._offset:
+            raise RuntimeError("the held Vec is not laid out in rank order")
+        vec_to = PETSc.Vec().createSeq(nf * n_want, bsize=nf, comm=PETSc.COMM_SELF)
+        vec_to.set(np.nan)  # cells no rank holds are never written
+        to, src = self._sources
+        is_from = PETSc.IS().createBlock(nf, src.astype(PETSc.IntType), comm=PETSc.COMM_SELF)
+        is_to = PETSc.IS().createBlock(nf, to.astype(PETSc.IntType), comm=PETSc.COMM_SELF)
+        scatter = PETSc.Scatter().create(vec_from, is_from, vec_to, is_to)
+        is_from.destroy()
+        is_to.destroy()
+        out = (scatter, vec_from, vec_to)
+        if self.keep:
+            self._scatters[nf] = out
+        return out
 
     def run(self, arrays: dict[str, np.ndarray], origin) -> dict[str, np.ndarray]:
         """Exchange ``arrays`` (this rank's, index ``origin`` at their [0, 0, 0]); returns
-        the wanted box of each (NaN where no rank held a value)."""
+        the wanted box of each (NaN where no rank held a value).  Collective."""
         start = time.perf_counter()
         try:
             return self._run(arrays, origin)
@@ -103,27 +170,51 @@ class BoxExchange:
             COUNTERS["seconds"] += time.perf_counter() - start
 
     def _run(self, arrays, origin):
-        pieces = []
-        for q, box in enumerate(self.send):
-            if box is None:
-                pieces.append(None)
-            else:
-                sl = _slices(box, origin)
-                pieces.append({k: np.ascontiguousarray(a[sl]) for k, a in arrays.items()})
-                if q != self.comm.Get_rank():
-                    COUNTERS["box_bytes"] += sum(p.nbytes for p in pieces[-1].values())
-        got = self.comm.alltoall(pieces)
-        if self.want is None:
-            return {}
-        shape = tuple(h - l for l, h in zip(*self.want))
-        out = {k: np.full(shape, np.nan) for k in arrays}
-        for box, piece in zip(self.recv, got):
-            if box is None or piece is None:
-                continue
-            sl = _slices(box, self.want[0])
-            for k, a in piece.items():
-                out[k][sl] = a
-        return out
+        from petsc4py import PETSc
+
+        names = list(arrays)
+        nf = len(names)
+        scatter, vec_from, vec_to = self._scatter(nf)
+        try:
+            held = vec_from.getArray().reshape(*_shape(self.held), nf)
+            sl = _slices(self.held, origin)
+            for f, name in enumerate(names):
+                held[..., f] = arrays[name][sl]
+            scatter.scatter(vec_from, vec_to, addv=PETSc.InsertMode.INSERT_VALUES,
+                            mode=PETSc.ScatterMode.FORWARD)
+            COUNTERS["box_bytes"] += 8 * nf * self._sent_cells
+            if self.want is None:
+                return {}
+            got = vec_to.getArray(readonly=True).reshape(*_shape(self.want), nf)
+            return {name: got[..., f].copy() for f, name in enumerate(names)}
+        finally:
+            if not self.keep:
+                for obj in (scatter, vec_from, vec_to):
+                    obj.destroy()
+
+    def destroy(self) -> None:
+        """Free the kept scatters and vectors."""
+        for objs in self._scatters.values():
+            for obj in objs:
+                obj.destroy()
+        self._scatters = {}
+
+
+def _shape(box) -> tuple[int, ...]:
+    return tuple(int(h - l) for l, h in zip(*box))
+
+
+def _size(box) -> int:
+    return int(np.prod(_shape(box), dtype=np.int64))
+
+
+def _flat_index(cut, box) -> np.ndarray:
+    """C-order flat indices within ``box`` of the cells of ``cut`` (a sub-box), shaped
+    as ``cut``."""
+    n = _shape(box)
+    i, j, k = (np.arange(l - o, h - o, dtype=np.int64)
+               for l, h, o in zip(cut[0], cut[1], box[0]))
+    return (i[:, None, None] * n[1] + j[None, :, None]) * n[2] + k[None, None, :]
 
 
 def _timed_exchange(lev: Level, name: str) -> None:
@@ -191,7 +282,7 @@ class Distributed:
         held = [lay.held_box(q) for q in range(self.size)]
         g = lay.ng
         want = ((0, 0, 0), tuple(m + 2 * g for m in lay.n)) if self.rank == 0 else None
-        return BoxExchange(self.comm, held, want)
+        return BoxExchange(self.comm, held, want, keep=False)  # once per output
 
     def _outside_mask(self, k: int, stagger: int) -> np.ndarray:
         """Local cells of level k that the parent fills: outside the level's active

@@ -2,7 +2,8 @@
 
 A small bb93 hierarchy (16^3 base with mirror, two 16x16x8 subgrids) runs to 0.03 t_ff
 on one rank and on two; every series row of the two runs must agree to round-off, and a
-run checkpointed on two ranks must resume on one.
+run checkpointed on two ranks must resume on one.  The box exchange between ranks must
+move the held values exactly (tests/mpi_box_exchange.py).
 
 Bound (RTOL = 1e-6 on rho_max, rho_cen, mass and the energies; the last time step
 is not compared, being clipped to the output time, a difference of nearly equal times): the
@@ -136,3 +137,14 @@ def test_checkpoint_of_two_ranks_resumes_on_one(runs, tmp_path):
     _run(run, 0.03, extra=["--resume"])
     diff = _largest_difference(_series(runs / "one"), _series(run))
     assert all(d <= RTOL for d in diff.values()), diff
+
+
+def test_box_exchange_moves_the_held_values_exactly():
+    """grid.distributed.BoxExchange (a PETSc scatter) on two ranks against a known whole
+    array (tests/mpi_box_exchange.py): every wanted cell is the held value bit for bit,
+    NaN where no rank holds it; reused and rebuilt scatters alike."""
+    script = Path(__file__).with_name("mpi_box_exchange.py")
+    res = subprocess.run([_mpiexec(), "-n", "2", sys.executable, str(script)],
+                         capture_output=True, text=True, timeout=300, env=_env())
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    assert sorted(res.stdout.split("\n")[:2]) == ["ok 0", "ok 1"], res.stdout

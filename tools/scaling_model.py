@@ -12,9 +12,10 @@ Per step and rank, for a hierarchy of levels with n_l cells each:
 - Poisson: its iterations (4 measured) times 2 halo exchanges per multigrid level
   (one layer) and 2 allreduces per CG iteration (log2 P latency each), plus the
   redundant coarse LU (<= 1000 cells, gathered);
-- level coupling: 5 box gathers per child level (MPI_Alltoall: P - 1 messages each,
-  empty or not) carrying the parent block under the rank's child block (n_l / P / r^3
-  cells, 4 fields), and 6 reflux-plane allreduces per child level;
+- level coupling: 5 box gathers per child level (PETSc scatters: messages only between
+  ranks whose boxes meet, at most COUPLING_PEERS = 27 for the busiest rank, see below)
+  carrying the parent block under the rank's child block (n_l / P / r^3 cells, 4
+  fields), and 6 reflux-plane allreduces per child level;
 - whole-level gathers of the gravity (as implemented): every rank receives every level's
   density and potential (2 * 8 n_l bytes), and computes the right-hand side and the
   multipole faces on whole levels (t_rep * n_l, measured), independent of P.
@@ -34,6 +35,12 @@ HALO_EXCHANGES = 17
 NEIGHBOURS = 26
 NG = 3
 COUPLING_GATHERS = 5
+#: Peers of the busiest rank in one box gather of the modelled hierarchies (each child
+#: has its parent's cell count and covers half of it per axis at ratio 2): a child
+#: rank's footprint on the parent is a block half as wide as a parent rank's box, so a
+#: parent box meets up to 3 footprint blocks per axis (27 child ranks) and a footprint
+#: block (+ the stencil) up to 2 parent boxes per axis (8 parent ranks).
+COUPLING_PEERS = 27
 PLANE_SUMS = 6
 
 
@@ -55,7 +62,8 @@ def step_time(levels, P, *, t_cell, t_rep, alpha, beta, ratio=2, poisson_its=4,
                                    + 2 * math.log2(P) * alpha)
         if k > 0 and P > 1:
             block = n / P / ratio**3
-            couple += COUPLING_GATHERS * ((P - 1) * alpha + 4 * 8 * block * beta)
+            peers = min(P - 1, COUPLING_PEERS)
+            couple += COUPLING_GATHERS * (peers * alpha + 4 * 8 * block * beta)
             plane = (n ** (2.0 / 3.0)) / ratio**2
             couple += PLANE_SUMS * (2 * math.log2(P) * alpha + 2 * 8 * plane * beta)
         if not distributed_gravity:
