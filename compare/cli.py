@@ -218,6 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the case the peer ran (built-in name or TOML file)")
     s.add_argument("--out", type=Path, required=True, help="the run folder to write")
     s.add_argument("--force", action="store_true", help="replace an existing run folder")
+    s.add_argument("--unit-length", type=_positive_float, default=None, metavar="CM",
+                   help="length unit of the peer run [cm] (formats without units: athena++)")
+    s.add_argument("--unit-mass", type=_positive_float, default=None, metavar="G",
+                   help="mass unit of the peer run [g] (with --unit-length)")
+    s.add_argument("--unit-time", type=_positive_float, default=None, metavar="S",
+                   help="time unit of the peer run [s] (default: the one with G = 1)")
     return p
 
 
@@ -469,9 +475,21 @@ def cmd_import(args) -> int:
 
     spec = load_case(args.case, args.overrides)
     out = import_run(args.format, args.paths, spec, args.out, force=args.force,
-                     command=sys.argv)
+                     command=sys.argv, units=_peer_units(args))
     print(out)
     return 0
+
+
+def _peer_units(args):
+    """The peer units of ``--unit-length/--unit-mass/--unit-time``, or None if none given."""
+    from interop.backends import peer_units
+
+    given = (args.unit_length, args.unit_mass, args.unit_time)
+    if given == (None, None, None):
+        return None
+    if args.unit_length is None or args.unit_mass is None:
+        raise UserError("--unit-length and --unit-mass go together (--unit-time is optional)")
+    return peer_units(args.unit_length, args.unit_mass, args.unit_time)
 
 
 COMMANDS = {"cases": cmd_cases, "keys": cmd_keys, "show": cmd_show, "plan": cmd_plan,

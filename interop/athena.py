@@ -12,10 +12,18 @@ athdf layout (Athena++ ``src/outputs/athena_hdf5.cpp``), read with h5py:
   (one entry per meshblock, finer blocks listed in place of their parent);
   only leaf blocks are written, so each cell of the domain is covered once.
 
-Units: Athena++ has none; the export writes the case in sphgrid's code units
-(length R, mass M, G = 1: ``four_pi_G = 4 pi``) and the importer converts
-with the units recorded in the run's parameter block, or, for a foreign run,
-with ``--set`` on the case and the units the export would have used.
+Units: Athena++ has none (athdf files carry neither units nor the input
+parameters).  The export writes the case in sphgrid's code units (length R,
+mass M, G = 1: ``four_pi_G = 4 pi``) and the importer converts with the units
+the export of the case would use (:func:`athena_units`), or, for a run started
+otherwise, with the length, mass and time units given to it
+(:class:`interop.backends.PeerUnits`, ``sphgrid import --unit-length ...``).
+
+Data: athdf files hold single-precision (the default build: fields, face
+coordinates, even ``Time`` and ``RootGridX1``) or double-precision (``-h5double``)
+values; all are read as float64 so that sums over the blocks are done in double
+precision, and cell sizes and corners are computed from the root grid, level and
+logical location rather than from differences of single-precision faces.
 
 The export writes ``NAME_ic.athdf``: the initial conserved variables (density,
 momenta) per meshblock in Athena++'s MeshBlock order (depth-first Z order of
@@ -40,7 +48,7 @@ from cases.ic_grid import cell_averaged_density, face_velocities
 from cases.spec import CaseSpec
 from cases.units import CodeUnits
 
-from .backends import Backend, MeshBlock, MeshSnapshot, register
+from .backends import Backend, MeshBlock, MeshSnapshot, PeerUnits, register
 from .errors import PeerFileError, expected
 
 #: Root cells per axis and cells per meshblock of the export.
@@ -74,10 +82,16 @@ class AthenaBackend(Backend):
         with h5py.File(path, "r") as f:
             return "LogicalLocations" in f and "RootGridSize" in f.attrs
 
-    def open(self, path: Path, spec: CaseSpec | None = None) -> MeshSnapshot:
-        """Read one athdf file; its code units are those of the export of ``spec``
-        (:func:`athena_units`: R, M, G = 1)."""
+    accepts_units = True
+
+    def open(self, path: Path, spec: CaseSpec | None = None,
+             units: CodeUnits | None = None) -> MeshSnapshot:
+        """Read one athdf file in the code units ``units`` (cgs length, mass, time),
+        by default those of the export of ``spec`` (:func:`athena_units`: R, M, G = 1)."""
         path = Path(path)
+        source = "given" if units is not None else "case export"
+        if units is None and spec is not None:
+            units = athena_units(spec)
         try:
             ok = h5py.is_hdf5(path)
         except OSError:
@@ -87,7 +101,9 @@ class AthenaBackend(Backend):
                            "(truncated or foreign file)")
         try:
             with h5py.File(path, "r") as f:
-                return self._read(path, f, athena_units(spec) if spec is not None else None)
+                snap = self._read(path, f, units)
+                snap.provenance["units"]["source"] = source
+                return snap
         except (OSError, KeyError, ValueError, TypeError) as exc:
             if isinstance(exc, PeerFileError):
                 raise
@@ -122,14 +138,20 @@ class AthenaBackend(Backend):
             raise PeerFileError(f"{path}: the code units of this Athena++ run are unknown")
         nblocks = int(f.attrs["NumMeshBlocks"])
         levels = f["Levels"][()].astype(int)
-        x1f, x2f, x3f = f["x1f"][()], f["x2f"][()], f["x3f"][()]
-        if levels.shape[0] != nblocks or x1f.shape[0] != nblocks:
-            raise expected(path, f"{nblocks} meshblocks in Levels and x1f",
-                           f"{levels.shape[0]} and {x1f.shape[0]}")
+        lloc = f["LogicalLocations"][()].astype(np.int64)
+        faces = [f[k] for k in ("x1f", "x2f", "x3f")]
+        if levels.shape[0] != nblocks or lloc.shape[0] != nblocks or faces[0].shape[0] != nblocks:
+            raise expected(path, f"{nblocks} meshblocks in Levels, LogicalLocations and x1f",
+                           f"{levels.shape[0]}, {lloc.shape[0]} and {faces[0].shape[0]}")
+        xmin, dx0, mb = _root_geometry(path, f)
+        # face tolerance: a few ulps of the file's precision at the domain's largest |x|
+        xscale = max(abs(float(f.attrs[f"RootGridX{a}"][k])) for a in (1, 2, 3) for k in (0, 1))
+        tol = 16.0 * float(np.finfo(faces[0].dtype).eps) * xscale
+        xf = [np.asarray(a[()], dtype=np.float64) for a in faces]
 
         def field(name):
             ds, j = var[name]
-            arr = f[ds][j]
+            arr = np.asarray(f[ds][j], dtype=np.float64)
             if arr.shape[0] != nblocks:
                 raise expected(path, f"{nblocks} meshblocks in dataset {ds}", str(arr.shape))
             return arr
@@ -143,17 +165,21 @@ class AthenaBackend(Backend):
         phi = field("phi") if "phi" in var else None
         blocks = []
         for b in range(nblocks):
-            dx = np.diff(x1f[b])
-            if not (np.allclose(dx, dx[0], rtol=1e-9) and np.allclose(np.diff(x2f[b]), dx[0])
-                    and np.allclose(np.diff(x3f[b]), dx[0])):
-                raise expected(path, "uniform cubic cells in every meshblock",
-                               f"meshblock {b} with cell sizes {dx[0]:.4g}, ...")
-            lower = np.array([x1f[b, 0], x2f[b, 0], x3f[b, 0]]) * u.length
+            # geometry from the root grid, the level and the logical location (exact
+            # binary fractions of the root cell); the face arrays, single precision in
+            # the default build, only confirm it
+            dx = dx0 / 2.0 ** int(levels[b])
+            lower = xmin + lloc[b] * mb * dx
+            for a in range(3):
+                want = lower[a] + np.arange(mb[a] + 1) * dx
+                if xf[a].shape[1] != mb[a] + 1 or np.max(np.abs(xf[a][b] - want)) > tol:
+                    raise expected(path, "meshblock faces at the place their level and "
+                                   "logical location give", f"meshblock {b}, axis {a + 1}")
             # athdf arrays are (z, y, x): transpose to sphgrid's (x, y, z)
             r = np.ascontiguousarray(rho[b].T) * u.density
             m = np.stack([np.ascontiguousarray(c[b].T) for c in mom]) * (u.density * u.velocity)
             p = np.ascontiguousarray(phi[b].T) * u.velocity**2 if phi is not None else None
-            blocks.append(MeshBlock(lower=lower, dx=float(dx[0]) * u.length,
+            blocks.append(MeshBlock(lower=lower * u.length, dx=dx * u.length,
                                     level=int(levels[b]), rho=r, mom=m, phi=p))
         rg = [int(x) for x in f.attrs["RootGridSize"]]
         mb = [int(x) for x in f.attrs["MeshBlockSize"]]
@@ -162,8 +188,26 @@ class AthenaBackend(Backend):
                 "cycle": int(f.attrs.get("NumCycles", -1)), "variables": kind,
                 "root_grid": rg, "meshblock": mb, "n_blocks": nblocks,
                 "max_level": int(f.attrs.get("MaxLevel", 0)),
-                "units": {"length": u.length, "mass": u.mass, "time": u.time}}
+                "units": {"length": u.length, "mass": u.mass, "time": u.time,
+                          "g_code": PeerUnits(u.length, u.mass, u.time).g_code}}
         return MeshSnapshot(t=float(f.attrs["Time"]) * u.time, blocks=blocks, provenance=prov)
+
+
+def _root_geometry(path: Path, f: h5py.File) -> tuple[np.ndarray, float, np.ndarray]:
+    """Lower corner (3,), root cell size and meshblock size (3,) of an athdf file (code
+    units), refusing anything but a uniform 3D root grid of cubic cells."""
+    rg = np.array([int(x) for x in f.attrs["RootGridSize"]])
+    mb = np.array([int(x) for x in f.attrs["MeshBlockSize"]])
+    if np.any(rg < 2) or np.any(mb < 2):
+        raise expected(path, "a 3D mesh", f"root grid {rg.tolist()}, meshblock {mb.tolist()}")
+    lims = [np.asarray(f.attrs[f"RootGridX{a}"], dtype=np.float64) for a in (1, 2, 3)]
+    if any(lim[2] != 1.0 for lim in lims):
+        raise expected(path, "uniform root cells (x1rat = x2rat = x3rat = 1)",
+                       ", ".join(f"{lim[2]:g}" for lim in lims))
+    dxs = [(lim[1] - lim[0]) / n for lim, n in zip(lims, rg)]
+    if not np.allclose(dxs, dxs[0], rtol=1e-12, atol=0.0):
+        raise expected(path, "cubic cells", "cell sizes " + ", ".join(f"{d:.6g}" for d in dxs))
+    return np.array([lim[0] for lim in lims]), float(dxs[0]), mb
 
 
 register(AthenaBackend())

@@ -15,6 +15,41 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from cases.units import CodeUnits, G
+
+
+@dataclass(frozen=True)
+class PeerUnits(CodeUnits):
+    """A peer's code units with their own time unit (cgs): its G need not be 1.
+
+    ``length`` [cm], ``mass`` [g], ``time_unit`` [s]; velocity, density, energy ...
+    follow from the three as in :class:`cases.units.CodeUnits`.
+    """
+
+    time_unit: float = 0.0
+
+    @property
+    def time(self) -> float:
+        """Time unit [s]."""
+        return self.time_unit
+
+    @property
+    def g_code(self) -> float:
+        """The gravitational constant in these units, G mass time^2 / length^3
+        (1 for sphgrid's code units; 1/(4 pi) for a run with 4 pi G = 1)."""
+        return G * self.mass * self.time_unit**2 / self.length**3
+
+
+def peer_units(length: float, mass: float, time: float | None = None) -> PeerUnits:
+    """Units from a length [cm], a mass [g] and a time [s]; without ``time``, the one
+    that makes G = 1 (``sqrt(length^3 / (G mass))``)."""
+    for name, v in (("length", length), ("mass", mass), ("time", time)):
+        if v is not None and not (v > 0 and np.isfinite(v)):
+            raise ValueError(f"the {name} unit must be a positive number, not {v!r}")
+    if time is None:
+        time = CodeUnits(length, mass).time
+    return PeerUnits(float(length), float(mass), float(time))
+
 
 @dataclass
 class ParticleSnapshot:
@@ -86,6 +121,9 @@ class Backend:
     kind: ClassVar[str] = ""
     #: The peer code(s) this format belongs to (for provenance and messages).
     code: ClassVar[str] = ""
+    #: True when the files carry no units, so the import may be given them
+    #: (``open(path, spec, units=...)``, ``sphgrid import --unit-length ...``).
+    accepts_units: ClassVar[bool] = False
 
     def guess_can_open(self, path: Path) -> bool:
         """True when ``path`` looks like a file of this format (cheap; reads the start)."""

@@ -37,7 +37,7 @@ from cases.ic_particles import make_particles
 from cases.spec import CaseSpec
 from cases.units import CodeUnits
 
-from .backends import Backend, ParticleSnapshot, register
+from .backends import Backend, ParticleSnapshot, PeerUnits, register
 from .errors import PeerFileError, expected
 
 #: SWIFT's H/h for its kernels (3-D), by the name in ``HydroScheme/Kernel function``.
@@ -210,21 +210,8 @@ class SwiftBackend(_ParticleHDF5):
 
 
 def _units(length: float, mass: float, time: float) -> CodeUnits:
-    """CodeUnits-like triple: CodeUnits derives time from G, so carry the file's own."""
-    return _FileUnits(length, mass, time)
-
-
-class _FileUnits(CodeUnits):
-    """Units with an explicit time unit (a file's units need not have G = 1)."""
-
-    def __init__(self, length: float, mass: float, time: float):
-        object.__setattr__(self, "length", length)
-        object.__setattr__(self, "mass", mass)
-        object.__setattr__(self, "_time", time)
-
-    @property
-    def time(self) -> float:
-        return self._time
+    """The file's units: CodeUnits derives time from G, so carry the file's own."""
+    return PeerUnits(length, mass, time)
 
 
 register(GadgetBackend())

@@ -21,6 +21,7 @@ from typing import Any
 
 from cases.runfolder import RunWriter, atomic_write_bytes, folder_holds_run, toml_dumps
 from cases.spec import CaseSpec
+from cases.units import CodeUnits
 
 from .backends import MeshSnapshot, ParticleSnapshot
 from .errors import PeerFileError
@@ -32,6 +33,32 @@ def _spec_for(spec: CaseSpec, first: ParticleSnapshot | MeshSnapshot) -> CaseSpe
     if isinstance(first, ParticleSnapshot):
         return dataclasses.replace(spec, sph=dataclasses.replace(spec.sph, n_particles=first.n))
     return spec
+
+
+def _with_all_levels(rows: list[dict[str, float]]) -> list[dict[str, float]]:
+    """Rows that all hold ``mass_level_k`` for every level k of any row (0 where a
+    snapshot has no cell at that level: adaptive meshes gain and lose levels).
+
+    The series takes its variables from the first row, so a level that appears
+    only in later snapshots would otherwise be dropped."""
+    keys = sorted({k for r in rows for k in r if k.startswith("mass_level_")},
+                  key=lambda k: int(k.rsplit("_", 1)[1]))
+    out = []
+    for r in rows:
+        base = {k: v for k, v in r.items() if not k.startswith("mass_level_")}
+        out.append(base | {k: r.get(k, 0.0) for k in keys})
+    return out
+
+
+def _per_file(snaps) -> dict[str, list]:
+    """Provenance values that differ between the files of an adaptive mesh (block count,
+    deepest level, cycle), one per snapshot in time order."""
+    out = {}
+    for key in ("n_blocks", "max_level", "cycle"):
+        vals = [s.provenance.get(key) for s in snaps]
+        if all(v is not None for v in vals):
+            out[f"{key}_per_file"] = vals
+    return out
 
 
 def _plain(v: Any) -> Any:
@@ -75,7 +102,7 @@ def _measurers(kind: str, snap=None):
 
 def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Path,
                force: bool = False, command: list[str] | None = None,
-               log=print) -> Path:
+               log=print, units: CodeUnits | None = None) -> Path:
     """Import the peer snapshots ``paths`` of format ``fmt`` into the run folder ``out``.
 
     Parameters
@@ -90,6 +117,10 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
         The run folder to create.
     force : bool
         Replace a run folder that already exists.
+    units : CodeUnits or None
+        The peer run's code units (cgs length, mass, time; e.g.
+        :class:`interop.backends.PeerUnits`) for a format whose files carry none
+        (``backend.accepts_units``); None: the format's default.
 
     Returns
     -------
@@ -97,6 +128,9 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     file the backend cannot read, before anything is written.
     """
     backend = get_backend(fmt)
+    if units is not None and not backend.accepts_units:
+        raise PeerFileError(f"{fmt} files state their own units; --unit-length, "
+                            "--unit-mass and --unit-time are for formats without units")
     out = Path(out)
     files = [Path(p) for p in paths]
     if not files:
@@ -107,7 +141,8 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     if folder_holds_run(out) and not force:
         raise PeerFileError(f"{out} already holds a run; use --force to replace it")
     t0 = time.perf_counter()
-    snaps = sorted((backend.open(p, spec) for p in files), key=lambda s: s.t)
+    extra = {"units": units} if units is not None else {}
+    snaps = sorted((backend.open(p, spec, **extra) for p in files), key=lambda s: s.t)
     t_read = time.perf_counter() - t0
     times = [s.t for s in snaps]
     if len(set(times)) != len(times):
@@ -134,10 +169,13 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
     first = snaps[0]
     code = _code(backend, first)
     attrs = {"peer_code": code, "peer_format": backend.name}
-    writer = RunWriter(tmp, spec, kind, _resolution(first, code),
+    # an adaptive mesh is named by its deepest snapshot (levels come and go)
+    deepest = max(snaps, key=lambda s: s.provenance.get("max_level", 0))
+    writer = RunWriter(tmp, spec, kind, _resolution(deepest, code),
                        attrs=attrs, command=command)
     writer.log(f"import of {len(snaps)} {backend.name} snapshots ({code}), "
                f"read in {t_read:.2f} s")
+    rows = []
     for i, snap in enumerate(snaps):
         ts = time.perf_counter()
         state = m.measure(spec, snap)
@@ -147,7 +185,7 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
         row["wall_s"] = time.perf_counter() - t0
         if i == 0:
             writer.attrs.update(m.series_attrs(state))
-        writer.append(row, flush=False)
+        rows.append(row)
         snap_attrs = {"case": spec.name, "solver": kind,
                       "resolution": writer.resolution, "peer_code": code,
                       "peer_file": str(snap.provenance.get("file", ""))}
@@ -157,12 +195,18 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
         writer.log(msg)
         if log is not None:
             log(msg)
+    for row in _with_all_levels(rows):
+        writer.append(row, flush=False)
     writer.close("complete", extra={"imported_snapshots": len(snaps),
                                     "import_s": time.perf_counter() - t0})
     meta = tomllib.loads((tmp / "run.toml").read_text())
     prov = dict(first.provenance)
     prov["files"] = [str(s.provenance.get("file", "")) for s in snaps]
     prov.pop("file", None)
+    prov.update(_per_file(snaps))
+    for key in ("mesh", "max_level"):
+        if key in deepest.provenance:
+            prov[key] = deepest.provenance[key]
     meta["peer"] = _plain(prov)
     atomic_write_bytes(tmp / "run.toml", toml_dumps(meta).encode())
     return writer
