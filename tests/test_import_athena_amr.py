@@ -284,3 +284,16 @@ def test_units_on_the_command_line(tmp_path, capsys):
 
 def test_guess_format():
     assert all(guess_format(p) == "athena++" for p in FILES)
+
+
+def test_faces_that_contradict_the_logical_location_are_refused(tmp_path, spec):
+    """A block whose x1f does not sit where its level and logical location put it (here
+    shifted by one cell) is a user error naming the file, not a silently moved block."""
+    bad = tmp_path / "moved.athdf"
+    bad.write_bytes(FILES[0].read_bytes())
+    with h5py.File(bad, "r+") as f:
+        x1f = f["x1f"][()]
+        x1f[3] += x1f[3, 1] - x1f[3, 0]
+        f["x1f"][...] = x1f
+    with pytest.raises(PeerFileError, match=r"moved.athdf: .*meshblock 3, axis 1"):
+        get_backend("athena++").open(bad, spec, units=UNITS)
