@@ -25,7 +25,7 @@ import pytest
 from cases.runfolder import read_run, validate_run
 from cases.spec import load_case
 from compare.cli import main
-from grid.snapshot import read_levels, sample_levels
+from grid.snapshot import GridSnapshots, read_levels, sample_levels
 from interop.backends import peer_units
 from interop.errors import PeerFileError
 from interop.formats import get_backend, guess_format
@@ -214,6 +214,10 @@ def test_snapshot_values_at_points_against_h5py(imported):
         got = sample_levels(read_levels(run.snapshots[k]), pts)
         assert np.allclose(got, want, rtol=1e-14, atol=0)
         assert got[-1] == pytest.approx(run.series["rho_max"].values[k], rel=1e-14)
+        # compare's reader of the level boxes (cells no finer box covers, where the
+        # boxes repeat coarser data) holds the file's mass: repeating conserves it
+        cells = GridSnapshots().elements(run.snapshots[k])
+        assert cells["mass"].sum() == pytest.approx(run.series["mass"].values[k], rel=1e-12)
 
 
 def test_against_yt(imported, yt_datasets):
