@@ -84,10 +84,9 @@ def yt_datasets():
 def test_units_are_the_runs_printed_normalisation():
     """Athena++ printed its normalisation at the start of the run (README.md), to 6
     digits: the constants above reproduce it (bound: half a unit in the 6th digit)."""
-    assert M0 == pytest.approx(8.39024e30, rel=6e-6)
-    assert L0 == pytest.approx(1.94882e16, rel=6e-6)
-    assert T0 == pytest.approx(1.02569e12, rel=6e-6)
-    assert RHO0 == pytest.approx(1.1336e-18, rel=6e-5)
+    for value, printed in ((M0, 8.39024e30), (L0, 1.94882e16), (T0, 1.02569e12),
+                           (RHO0, 1.13360e-18)):  # %g drops the trailing zero
+        assert value == pytest.approx(printed, rel=0, abs=_printed_tol(printed))
     # 4 pi G = 1 in these units with Athena++'s G (sphgrid's G is 2.1e-4 larger)
     assert UNITS.g_code * 4.0 * math.pi == pytest.approx(6.674e-8 / _G, rel=1e-12)
 
