@@ -356,10 +356,13 @@ class RunWriter:
             self.flush()
 
     def dataset(self):
-        """The series so far as an xarray Dataset."""
+        """The series so far as an xarray Dataset: every variable any row holds, in the
+        order first seen, NaN in the rows that lack it (a quantity that starts to exist
+        mid-run, such as the mass on a level an adaptive mesh creates later)."""
         import xarray as xr
 
-        keys = list(self.rows[0]) if self.rows else list(SERIES_VARIABLES)
+        keys = (list(dict.fromkeys(k for r in self.rows for k in r)) if self.rows
+                else list(SERIES_VARIABLES))
         data = {k: ("time", np.array([r.get(k, np.nan) for r in self.rows])) for k in keys}
         ds = xr.Dataset(data)
         for k in keys:

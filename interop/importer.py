@@ -36,11 +36,9 @@ def _spec_for(spec: CaseSpec, first: ParticleSnapshot | MeshSnapshot) -> CaseSpe
 
 
 def _with_all_levels(rows: list[dict[str, float]]) -> list[dict[str, float]]:
-    """Rows that all hold ``mass_level_k`` for every level k of any row (0 where a
-    snapshot has no cell at that level: adaptive meshes gain and lose levels).
-
-    The series takes its variables from the first row, so a level that appears
-    only in later snapshots would otherwise be dropped."""
+    """Rows that all hold ``mass_level_k`` for every level k of any row: 0 where a
+    snapshot has no cell at that level (adaptive meshes gain and lose levels, and a
+    level without cells holds no mass; the writer's NaN would read "not measured")."""
     keys = sorted({k for r in rows for k in r if k.startswith("mass_level_")},
                   key=lambda k: int(k.rsplit("_", 1)[1]))
     out = []

@@ -163,3 +163,17 @@ def test_a_folder_is_written_by_one_process_at_a_time(tmp_path, spec):
     again = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r")],
                            capture_output=True, text=True)
     assert again.returncode == 0, again.stdout + again.stderr
+
+
+def test_a_variable_that_appears_mid_run_is_kept(tmp_path, spec):
+    """A row may add a variable the first rows lack (a refinement level created later):
+    the series holds it, NaN before it appears; a variable a later row drops is NaN there."""
+    w = RunWriter(tmp_path / "r", spec, "grid", "levels=0")
+    first = {k: 1.0 for k in SERIES_VARIABLES}
+    w.append(first)
+    w.append(first | {"t": 2.0, "mass_level_3": 0.25})
+    w.append(first | {"t": 3.0})
+    w.close()
+    with xr.open_dataset(tmp_path / "r" / "series.nc", engine="h5netcdf") as ds:
+        got = ds["mass_level_3"].values
+    assert np.isnan(got[0]) and got[1] == 0.25 and np.isnan(got[2])
