@@ -467,6 +467,23 @@ class Run:
         """True when the run reached its end."""
         return self.status.get("state") == "complete"
 
+    @property
+    def wall_seconds(self) -> float | None:
+        """Wall time of the run [s]: the series' last ``wall_s``, else status.json's
+        ``wall_s`` (an imported peer run's, as given at import), else None."""
+        if self.series.sizes.get("time", 0):
+            w = float(self.series["wall_s"].values[-1])
+            if math.isfinite(w):
+                return w
+        w = self.status.get("wall_s")
+        return float(w) if w is not None else None
+
+    @property
+    def cpu_seconds(self) -> float | None:
+        """CPU time of the run [s] (status.json's ``cpu_s``), else its wall time."""
+        c = self.status.get("cpu_s")
+        return float(c) if c else self.wall_seconds
+
 
 def read_run(path: str | Path) -> Run:
     """Read and validate a run folder; raises :class:`RunFolderError`."""

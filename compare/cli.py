@@ -224,6 +224,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mass unit of the peer run [g] (with --unit-length)")
     s.add_argument("--unit-time", type=_positive_float, default=None, metavar="S",
                    help="time unit of the peer run [s] (default: the one with G = 1)")
+    s.add_argument("--peer-wall-s", type=_positive_float, default=None, metavar="S",
+                   help="the peer run's wall time [s], as measured when it ran (its files "
+                        "do not say); without it the imported run has no cost")
+    s.add_argument("--peer-cpu-s", type=_positive_float, default=None, metavar="S",
+                   help="the peer run's CPU time [s], as measured when it ran")
     return p
 
 
@@ -474,8 +479,10 @@ def cmd_import(args) -> int:
     from interop.importer import import_run
 
     spec = load_case(args.case, args.overrides)
+    seconds = {k: v for k, v in (("wall_s", args.peer_wall_s), ("cpu_s", args.peer_cpu_s))
+               if v is not None}
     out = import_run(args.format, args.paths, spec, args.out, force=args.force,
-                     command=sys.argv, units=_peer_units(args))
+                     command=sys.argv, units=_peer_units(args), peer_seconds=seconds)
     print(out)
     return 0
 

@@ -86,7 +86,7 @@ def study_table(runs: list[Run]) -> list[StudyRow]:
         ds = r.series
         rows.append(StudyRow(
             solver=r.solver, label=r.meta["resolution"], resolution=_resolution_value(r),
-            wall_s=float(ds["wall_s"].values[-1]), cpu_s=st.get("cpu_s"),
+            wall_s=r.wall_seconds, cpu_s=st.get("cpu_s"),
             peak_rss_mb=st.get("peak_rss_mb"), t_reached=float(ds["t_tff"].values[-1]),
             lag_own=time_lag(ds, own.series) if own is not r else 0.0,
             rms_own=rms_log_difference(ds, own.series, "rho_cen", QUASI_STATIC_WINDOW)

@@ -253,10 +253,6 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
     return out
 
 
-def cpu_seconds(run: Run) -> float | None:
-    """CPU seconds of a run (its status), else its wall seconds."""
-    c = run.status.get("cpu_s")
-    return float(c) if c else float(run.series["wall_s"].values[-1])
 
 
 def write_study_references(runs: list[Run], chart: Path) -> tuple[str, object]:
@@ -264,5 +260,5 @@ def write_study_references(runs: list[Run], chart: Path) -> tuple[str, object]:
     of the errors against the reference is written to ``chart``."""
     est = estimates(runs)
     refs = references(est)
-    plot_against_reference(runs, {str(r.path): cpu_seconds(r) for r in runs}, est, chart)
+    plot_against_reference(runs, {str(r.path): r.cpu_seconds for r in runs}, est, chart)
     return format_references(est, refs), reference_dataset(est, refs)

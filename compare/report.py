@@ -120,7 +120,7 @@ def summarise(run: Run, reference: Run | None = None,
         rho_max_at={t: value_at(ds, "rho_max", t) for t in REPORT_TIMES},
         rho_cen_at={t: value_at(ds, "rho_cen", t) for t in REPORT_TIMES},
         crossings={th: crossing_time(ds, "rho_max", th) for th in THRESHOLDS},
-        wall_s=float(ds["wall_s"].values[-1]) if ds.sizes.get("time", 0) else None,
+        wall_s=run.wall_seconds,
     )
     if "rho_crit" in ds.attrs:
         s.rho_crit = float(ds.attrs["rho_crit"])

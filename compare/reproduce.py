@@ -135,8 +135,7 @@ def reproduce(figures: list[str], quick: bool, workers: int, out: Path,
         "runs": {n: {"case": d.case, "solver": d.solver, "overrides": list(d.overrides),
                      "complete": n in runs and runs[n].complete,
                      "commit": runs[n].meta.get("git_commit") if n in runs else None,
-                     "wall_s": float(runs[n].series["wall_s"].values[-1]) if n in runs
-                     else None}
+                     "wall_s": runs[n].wall_seconds if n in runs else None}
                  for n, d in by_name.items()},
         "wall_s": time.perf_counter() - t0,
     }

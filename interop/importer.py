@@ -12,6 +12,7 @@ nothing behind.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import shutil
 import time
@@ -100,7 +101,8 @@ def _measurers(kind: str, snap=None):
 
 def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Path,
                force: bool = False, command: list[str] | None = None,
-               log=print, units: CodeUnits | None = None) -> Path:
+               log=print, units: CodeUnits | None = None,
+               peer_seconds: dict[str, float] | None = None) -> Path:
     """Import the peer snapshots ``paths`` of format ``fmt`` into the run folder ``out``.
 
     Parameters
@@ -119,6 +121,11 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
         The peer run's code units (cgs length, mass, time; e.g.
         :class:`interop.backends.PeerUnits`) for a format whose files carry none
         (``backend.accepts_units``); None: the format's default.
+    peer_seconds : dict or None
+        The peer run's own cost as measured by whoever ran it, keys ``wall_s`` and/or
+        ``cpu_s`` [s]; written to status.json, where sphgrid's runs keep theirs.  Peer
+        files do not record it, so without it the run has no cost: the series'
+        ``wall_s`` is NaN (the import's own time is status ``import_s``).
 
     Returns
     -------
@@ -152,7 +159,8 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     tmp = out.parent / f".{out.name}.import-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        writer = _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read)
+        writer = _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read,
+                        peer_seconds or {})
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -163,7 +171,7 @@ def import_run(fmt: str, paths: list[str | Path], spec: CaseSpec, out: str | Pat
     return out
 
 
-def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
+def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read, peer_seconds):
     first = snaps[0]
     code = _code(backend, first)
     attrs = {"peer_code": code, "peer_format": backend.name}
@@ -180,7 +188,7 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
         row = m.series_row(state)
         row["t"] = snap.t
         row["t_tff"] = snap.t / spec.time.t_ff_quoted
-        row["wall_s"] = time.perf_counter() - t0
+        row["wall_s"] = math.nan  # the peer's run time at this snapshot is not in its files
         if i == 0:
             writer.attrs.update(m.series_attrs(state))
         rows.append(row)
@@ -196,7 +204,7 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read):
     for row in _with_all_levels(rows):
         writer.append(row, flush=False)
     writer.close("complete", extra={"imported_snapshots": len(snaps),
-                                    "import_s": time.perf_counter() - t0})
+                                    "import_s": time.perf_counter() - t0, **peer_seconds})
     meta = tomllib.loads((tmp / "run.toml").read_text())
     prov = dict(first.provenance)
     prov["files"] = [str(s.provenance.get("file", "")) for s in snaps]

@@ -75,6 +75,22 @@ def test_import_is_a_valid_run_folder(imported):
     assert meta["spec"]["sph"]["n_particles"] == 5000
 
 
+def test_an_imported_run_has_no_cost_unless_told(imported, tmp_path, spec):
+    """Peer files do not record the peer's run time: the series' wall_s is NaN and the
+    run's cost unknown (the import's own time is status import_s), unless the user
+    gives it; then it is the run's cost wherever sphgrid reads one."""
+    run = read_run(imported)
+    assert np.isnan(run.series["wall_s"].values).all()
+    assert run.wall_seconds is None and run.cpu_seconds is None
+    assert run.status["import_s"] > 0
+    out = tmp_path / "timed"
+    code = main(["import", "phantom", *map(str, DUMPS), "--case", "bb93", "--set",
+                 "sph.n_particles=5000", "--out", str(out), "--peer-wall-s", "12.5",
+                 "--peer-cpu-s", "23"])
+    timed = read_run(out)
+    assert code == 0 and timed.wall_seconds == 12.5 and timed.cpu_seconds == 23.0
+
+
 def test_densities_match_phantoms_own_within_its_tolerance(imported):
     """sphgrid's grad-h density on Phantom's particles equals Phantom's m (hfact/h)^3:
     same kernel, same h definition, same hfact; the bound is Phantom's h tolerance
