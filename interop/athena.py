@@ -288,8 +288,10 @@ def export_athena(spec: CaseSpec, out: Path, t_end_tff: float, name: str,
     rotation inside the cloud) averaged to cell centres.
     """
     if spec.eos.kind != "isothermal":
-        raise PeerFileError("export to athena++ supports eos.kind = 'isothermal' "
-                            f"(the from_array build), not {spec.eos.kind!r}")
+        raise PeerFileError("export to athena++ supports eos.kind = 'isothermal' only: "
+                            "its isothermal build has no barotropic law, and a general-EOS "
+                            f"build needs a user EOS file (docs/athena.md); not "
+                            f"{spec.eos.kind!r} (phantom takes this case: ieos = 8)")
     nlev = min(spec.grid.levels, 2) if levels is None else int(levels)
     u = athena_units(spec)
     half = 0.5 * spec.grid.box * spec.cloud.radius

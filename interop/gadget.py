@@ -234,8 +234,11 @@ def export_particles_hdf5(spec: CaseSpec, out: Path, t_end_tff: float, name: str
     from sph.density import h_factor
 
     if spec.eos.kind != "isothermal":
-        raise PeerFileError(f"export to {fmt} supports eos.kind = 'isothermal' (an "
-                            f"isothermal build), not {spec.eos.kind!r}")
+        raise PeerFileError(
+            f"export to {fmt} supports eos.kind = 'isothermal' only, not {spec.eos.kind!r}: "
+            "GADGET-4 has no barotropic law, and SWIFT's barotropic-gas EOS is one smooth "
+            "law, P = c0^2 rho sqrt(1 + (rho/rho_c)^gamma), not the paper's two breaks "
+            "(docs/peers.md); phantom takes this case (ieos = 8)")
     p = make_particles(spec)
     n = p.n
     hfact = h_factor(spec.sph.n_neigh)

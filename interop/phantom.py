@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from cases.derived import rho0
+from cases.eos import GAMMA_1, GAMMA_2, eos_params
 from cases.ic_particles import make_particles
 from cases.spec import CaseSpec
 from cases.units import M_SUN
@@ -120,6 +121,41 @@ def phantom_units(spec: CaseSpec) -> tuple[float, float, float]:
     return udist, umass, math.sqrt(udist**3 / (G_PHANTOM * umass))
 
 
+def _ieos(spec: CaseSpec) -> int:
+    """Phantom's ieos for the case: 1 (isothermal) or 8 (its piecewise barotropic law,
+    the paper's eqs. 8-9 with the breaks below)."""
+    return {"isothermal": 1, "barotropic": 8}[spec.eos.kind]
+
+
+def _eos_rows(spec: CaseSpec) -> list[tuple[str, str, str]]:
+    """The .in file's EOS options.  Phantom's ieos = 8 is P = polyk rho below rhocrit1
+    and a pressure-continuous polytrope of index gamma1 up to rhocrit2, gamma2 up to
+    rhocrit3, ... (src/main/eos_barotropic.f90): the paper's law with rhocrit1 = rho_1,
+    rhocrit2 = rho_2, gamma1 = 7/5 and 5/3 for every index above rho_2, and no warm
+    medium (rhocrit0 = 0, polyk2 = 0 in the dump)."""
+    if spec.eos.kind == "isothermal":
+        return [("ieos", "1", "isothermal; c_s^2 = polyk from the dump header"),
+                ("mu", "2.381", "mean molecular weight (unused by ieos = 1)")]
+    e = eos_params(spec)
+    # Phantom needs rhocrit2 < rhocrit3 < rhocrit4; above rho_2 every index is 5/3
+    rho3 = max(1e-3, 10.0 * e.rho2)
+    g1, g2 = f"{GAMMA_1:.15f}", f"{GAMMA_2:.15f}"
+    return [
+        ("ieos", "8", "piecewise barotropic, pressure continuous (sphgrid eos.kind)"),
+        ("mu", "2.381", "mean molecular weight (unused by ieos = 8)"),
+        ("drhocrit", "0.000", "no warm-medium transition"),
+        ("rhocrit0", "0.000", "no warm medium (polyk2 = 0)"),
+        ("rhocrit1", f"{e.rho1:.6E}", "rho_1 = eos.tau * eos.rho_1_unit [g/cm^3]"),
+        ("rhocrit2", f"{e.rho2:.6E}", "rho_2 = eos.rho_2 [g/cm^3]"),
+        ("rhocrit3", f"{rho3:.6E}", "index unchanged here (5/3 on both sides)"),
+        ("rhocrit4", f"{10.0 * rho3:.6E}", "index unchanged here (5/3 on both sides)"),
+        ("gamma1", g1, "7/5 between rho_1 and rho_2"),
+        ("gamma2", g2, "5/3 above rho_2"),
+        ("gamma3", g2, "5/3"),
+        ("gamma4", g2, "5/3"),
+    ]
+
+
 def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
              hfact: float) -> str:
     """The Phantom .in parameter file of an exported case."""
@@ -145,8 +181,7 @@ def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
         ("alpha", f"{alpha_range(spec)[0]:.3f}", "MINIMUM shock viscosity parameter"),
         ("alphamax", f"{alpha_range(spec)[1]:.3f}", "MAXIMUM shock viscosity parameter"),
         ("beta", f"{spec.sph.av_beta:.3f}", "non-linear shock viscosity parameter"),
-        ("ieos", "1", "isothermal; c_s^2 = polyk from the dump header"),
-        ("mu", "2.381", "mean molecular weight (unused by ieos = 1)"),
+        *_eos_rows(spec),
         ("isink_potential", "0", "sink potential"),
         ("icreate_sinks", "0", "no sink creation (sphgrid's bb93 has none)"),
         ("h_soft_sinksink", "0.000", "softening length between sink particles"),
@@ -177,9 +212,6 @@ def export_phantom(spec: CaseSpec, out: Path, t_end_tff: float, name: str) -> li
     """
     from sph.density import h_factor
 
-    if spec.eos.kind != "isothermal":
-        raise PeerFileError(f"export to phantom supports eos.kind = 'isothermal' (this build), "
-                            f"not {spec.eos.kind!r}")
     udist, umass, utime = phantom_units(spec)
     p = make_particles(spec)
     n = p.n
@@ -197,7 +229,7 @@ def export_phantom(spec: CaseSpec, out: Path, t_end_tff: float, name: str) -> li
         ("int", "ndustsmall", 0), ("int", "idtmax_n", 1), ("int", "idtmax_frac", 0),
         ("int", "idumpfile", 0), ("int", "isink", 0),
         ("int8", "nparttot", n), ("int8", "ntypes", 1), ("int8", "npartoftype", [n]),
-        ("int4", "iexternalforce", 0), ("int4", "ieos", 1),
+        ("int4", "iexternalforce", 0), ("int4", "ieos", _ieos(spec)),
         ("real", "time", 0.0),
         ("real", "dtmax", spec.output.snapshot_every * spec.time.t_ff_quoted / utime),
         ("real", "rhozero", rho0(spec) / (umass / udist**3)), ("real", "hfact", hfact),

@@ -5,6 +5,7 @@ The two dumps are bb93 at N = 5000, t = 1.0 and 1.1 t_ff, written by Phantom
 ``sphgrid export bb93 --set sph.n_particles=5000 --format phantom``.
 """
 
+import math
 from pathlib import Path
 
 import h5py
@@ -167,3 +168,55 @@ def test_export_writes_the_case_particles(tmp_path, spec):
     snap = get_backend("phantom").open(files[0])
     assert snap.n == 5000 and snap.t == 0.0
     assert np.allclose(snap.vel, p.vel, rtol=1e-12, atol=1e-12 * np.abs(p.vel).max())
+
+
+def _phantom_barotropic(rho, opts, polyk):
+    """P/rho of Phantom's ieos = 8 (src/main/eos_barotropic.f90, no warm medium) from
+    the .in options ``opts`` [cgs]: polyk below rhocrit1, then pressure-continuous
+    polytropes of index gamma1, gamma2, gamma3, gamma4 between rhocrit1..4."""
+    breaks = [opts[f"rhocrit{k}"] for k in (1, 2, 3, 4)]
+    gammas = [opts[f"gamma{k}"] for k in (1, 2, 3, 4)]
+    ponrho, lo = polyk, breaks[0]
+    if rho < lo:
+        return ponrho
+    for k, g in enumerate(gammas):
+        hi = breaks[k + 1] if k + 1 < len(breaks) else math.inf
+        if rho < hi:
+            return ponrho * (rho / lo) ** (g - 1.0)
+        ponrho *= (hi / lo) ** (g - 1.0)
+        lo = hi
+    raise AssertionError("unreachable")
+
+
+@pytest.mark.parametrize("tau", [1.0, 0.1])
+def test_barotropic_export_is_phantoms_law_with_the_papers_breaks(tmp_path, tau):
+    """bb93_bar exports as Phantom's ieos = 8 with options whose P(rho) is sphgrid's
+    eqs. 8-9 law at densities across both breaks, to 1e-12 relative: the breaks are
+    written exactly (tau * 1e-13 in 7 digits), the indices to 15 decimals (5/3 off by
+    < 5e-16, times ln(rho/rho_2) <= 23), and a handful of pow() roundings (~1e-15)."""
+    from cases.eos import eos_params, pressure
+
+    spec = load_case("bb93_bar", ["sph.n_particles=5000", f"eos.tau={tau}"])
+    files = export_case(spec, "phantom", tmp_path, until=1.3)
+    assert read_dump(files[0]).header["ieos"] == 8
+    opts = {}
+    for line in files[1].read_text().splitlines():
+        if "=" in line and not line.lstrip().startswith("#"):
+            key, val = line.split("!")[0].split("=")
+            opts[key.strip()] = val.strip()
+    assert opts["ieos"] == "8" and float(opts["rhocrit0"]) == 0.0
+    num = {k: float(v) for k, v in opts.items() if k.startswith(("rhocrit", "gamma"))}
+    eos = eos_params(spec)
+    assert num["rhocrit1"] == pytest.approx(tau * 1e-13, rel=1e-6)
+    for rho in np.geomspace(1e-3 * eos.rho1, 1e10 * eos.rho2, 81):  # past rhocrit4
+        ours = pressure(rho, eos) / rho
+        theirs = _phantom_barotropic(rho, num, eos.cs2)
+        assert theirs == pytest.approx(ours, rel=1e-12), rho
+
+
+@pytest.mark.parametrize("fmt", ["athena++", "gadget-hdf5", "swift"])
+def test_barotropic_export_to_a_code_without_that_law_is_refused(tmp_path, fmt):
+    spec = load_case("bb93_bar", ["sph.n_particles=2000"])
+    with pytest.raises(PeerFileError, match="isothermal' only.*phantom"):
+        export_case(spec, fmt, tmp_path / fmt, until=1.3)
+    assert not (tmp_path / fmt).exists() or not any((tmp_path / fmt).iterdir())
