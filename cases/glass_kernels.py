@@ -1,8 +1,7 @@
 """Numba kernels of the periodic glass relaxation (``cases.ic_glass``): equal-mass SPH
 particles in the periodic unit cube, one fixed smoothing length.
 
-The M4 cubic spline (Monaghan & Lattanzio 1985; the kernel of ``sph.kernel``,
-restated here because ``cases`` does not import the solvers), support 2h,
+The M4 cubic spline of :mod:`cases.kernel` (the solver's kernel), support 2h,
 ``W = w(q) / (pi h^3)``.  Neighbours come from a periodic cell list of cells at
 least 2h wide (minimum-image distances).
 """
@@ -14,27 +13,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-
-@njit(cache=True, inline="always")
-def _w(q):
-    """w(q) of the M4 kernel (0 for q >= 2)."""
-    if q < 1.0:
-        return 1.0 - 1.5 * q * q + 0.75 * q * q * q
-    if q < 2.0:
-        t = 2.0 - q
-        return 0.25 * t * t * t
-    return 0.0
-
-
-@njit(cache=True, inline="always")
-def _dw(q):
-    """dw/dq of the M4 kernel (0 for q >= 2)."""
-    if q < 1.0:
-        return q * (-3.0 + 2.25 * q)
-    if q < 2.0:
-        t = 2.0 - q
-        return -0.75 * t * t
-    return 0.0
+from .kernel import dw_cubic, w_cubic
 
 
 @njit(cache=True)
@@ -85,7 +64,7 @@ def periodic_density(pos, mass, h, ncell, order, cell_start, rho):
                         dy = _wrap(pos[i, 1] - pos[j, 1])
                         dz = _wrap(pos[i, 2] - pos[j, 2])
                         q = math.sqrt(dx * dx + dy * dy + dz * dz) / h
-                        s += mass[j] * _w(q)
+                        s += mass[j] * w_cubic(q)
         rho[i] = s * norm
 
 
@@ -116,7 +95,7 @@ def periodic_pressure_acc(pos, mass, rho, h, cs2, ncell, order, cell_start, acc)
                         r = math.sqrt(dx * dx + dy * dy + dz * dz)
                         if r <= 0.0:
                             continue
-                        g = mass[j] * (fi + cs2 / rho[j]) * _dw(r / h) * norm / r
+                        g = mass[j] * (fi + cs2 / rho[j]) * dw_cubic(r / h) * norm / r
                         ax -= g * dx
                         ay -= g * dy
                         az -= g * dz

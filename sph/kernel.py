@@ -22,30 +22,10 @@ from __future__ import annotations
 
 from numba import njit
 
-#: Kernel support in units of h.
-SUPPORT = 2.0
+from cases.kernel import SUPPORT, dw_cubic, w_cubic
 
-
-@njit(cache=True, inline="always")
-def w_cubic(q):
-    """Dimensionless M4 kernel w(q); W(r, h) = w(r/h) / (pi h^3) (eq. 3)."""
-    if q < 1.0:
-        return 1.0 - 1.5 * q * q + 0.75 * q * q * q
-    if q < 2.0:
-        t = 2.0 - q
-        return 0.25 * t * t * t
-    return 0.0
-
-
-@njit(cache=True, inline="always")
-def dw_cubic(q):
-    """dw/dq of the M4 kernel; grad W = dw/dq / (pi h^4) r_hat."""
-    if q < 1.0:
-        return q * (-3.0 + 2.25 * q)
-    if q < 2.0:
-        t = 2.0 - q
-        return -0.75 * t * t
-    return 0.0
+__all__ = ["SUPPORT", "w_cubic", "dw_cubic", "dw_dh_cubic", "psi_cubic", "g_cubic",
+           "dpsi_dh_cubic"]
 
 
 @njit(cache=True, inline="always")
