@@ -582,7 +582,7 @@ def solve_gravity(sim) -> list[np.ndarray]:
     densities; the owned parts go into the levels' phi and their ghosts are filled."""
     dist = sim.dist
     rhos = [dist.whole_active(k, "rho") for k in range(len(sim.levels))]
-    phis = sim.gravity(rhos)
+    phis = sim.poisson.solve(rhos, t=sim.t) if sim.poisson is not None else sim.gravity(rhos)
     for lev, phi in zip(sim.levels, phis):
         lev.active("phi")[...] = phi[lev.layout.active_slice()]
     dist.fill_ghosts(names=("phi",))

@@ -49,6 +49,11 @@ RTOL = 1e-8
 TRUNCATION_FRACTION = 0.1
 RTOL_FLOOR = 1e-10
 RTOL_CEILING = 1e-3
+#: Initial guesses of a solve (``grid.poisson_guess``).
+GUESSES = ("previous", "extrapolated")
+#: Largest extrapolation weight (t - t_n) / (t_n - t_{n-1}): beyond two intervals a
+#: linear extrapolation of the potential is no better founded than the last solution.
+MAX_EXTRAPOLATION = 2.0
 #: Coarsening stops once a level has at most this many cells (solved directly).
 COARSEST_CELLS = 1000
 
@@ -198,6 +203,10 @@ class LevelPoisson:
     coarse_operator : {"rediscretised", "galerkin"}, optional
         Coarse-level matrices: the same 7-point operator on each coarse DMDA
         (default when every level halves every axis) or P^T A P.
+    guess : {"previous", "extrapolated"}
+        Initial guess of a solve: the previous solution, or the last two solutions
+        extrapolated linearly in time to the time of this solve (when the solve is
+        given its time and two earlier timed solves exist; else the previous one).
 
     Notes
     -----
@@ -208,7 +217,10 @@ class LevelPoisson:
 
     def __init__(self, shape, codes, *, prefix: str = OPTIONS_PREFIX, rtol: float = RTOL,
                  comm=None, coarsest_cells: int = COARSEST_CELLS,
-                 coarse_operator: str | None = None):
+                 coarse_operator: str | None = None, guess: str = "previous"):
+        if guess not in GUESSES:
+            raise ValueError(f"guess = {guess!r}: {' | '.join(GUESSES)}")
+        self.guess = guess
         comm = PETSc.COMM_WORLD if comm is None else comm
         self.codes = np.asarray(codes, np.int64)
         self.periodic = bool(np.all(self.codes == PERIODIC))
@@ -262,6 +274,10 @@ class LevelPoisson:
         self.x = self.da.createGlobalVec()
         self.b = self.da.createGlobalVec()
         self.x.set(0.0)
+        #: the solution before the last and the times [s] of the last two timed solves
+        #: (extrapolated guesses); None until known
+        self.x_prev = self.da.createGlobalVec() if guess == "extrapolated" else None
+        self.times: list[float | None] = [None, None]
         self.setup_seconds = 0.0
         self._set_up = False
         #: several ranks: potentials are returned whole on every rank (:meth:`whole`)
@@ -367,13 +383,30 @@ class LevelPoisson:
         """Change the relative tolerance of the next solves."""
         self.ksp.setTolerances(rtol=rtol)
 
-    def solve(self, rhs: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Solve A phi = b from the previous solution.
+    def _initial_guess(self, t: float | None) -> float:
+        """Put this solve's initial guess into ``x``; returns the extrapolation weight
+        w (guess = x_n + w (x_n - x_{n-1}); 0: the previous solution)."""
+        if self.x_prev is None:
+            return 0.0
+        t_prev, t_last = self.times
+        w = 0.0
+        if t is not None and t_prev is not None and t_last is not None and t_last > t_prev:
+            w = min(max((t - t_last) / (t_last - t_prev), 0.0), MAX_EXTRAPOLATION)
+        # x_prev <- x_n + w (x_n - x_{n-1}), then swap: x = guess, x_prev = x_n
+        self.x_prev.axpby(1.0 + w, -w, self.x)
+        self.x.swap(self.x_prev)
+        return w
+
+    def solve(self, rhs: np.ndarray, t: float | None = None) -> tuple[np.ndarray, dict]:
+        """Solve A phi = b from the previous solution (or from the last two, extrapolated
+        to ``t``, with ``guess = "extrapolated"``).
 
         Parameters
         ----------
         rhs : numpy.ndarray (nx, ny, nz)
             b [erg g^-1] (:func:`grid.poisson_kernels.poisson_rhs`).
+        t : float, optional
+            Time of the density [s]; a solve without it breaks the extrapolation chain.
 
         Returns
         -------
@@ -394,8 +427,10 @@ class LevelPoisson:
             self.setup_seconds = time.perf_counter() - start
             self._set_up = True
         start = time.perf_counter()
+        weight = self._initial_guess(t)
         self.ksp.solve(self.b, self.x)
         seconds = time.perf_counter() - start
+        self.times = [self.times[1], t] if t is not None else [None, None]
         if self.periodic:
             self._nullspace.remove(self.x)
         b_norm = self.b.norm()
@@ -412,6 +447,7 @@ class LevelPoisson:
             "setup_seconds": self.setup_seconds,
             "mg_levels": len(self.level_shapes),
             "rtol": float(self.ksp.getTolerances()[0]),
+            "guess_weight": weight,
         }
         if reason < 0:
             raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
@@ -421,12 +457,28 @@ class LevelPoisson:
         return phi, stats
 
     def reset(self) -> None:
-        """Forget the previous solution (next solve starts from zero)."""
+        """Forget the previous solutions (next solve starts from zero)."""
         self.x.set(0.0)
+        self.times = [None, None]
+
+    def vector_array(self, vec) -> np.ndarray:
+        """A copy of a level vector as a flat array over the whole level (gathered when
+        the level is spread over ranks)."""
+        if self.parallel:
+            return self.whole(vec).ravel()
+        return vec.getArray(readonly=True).copy()
+
+    def set_vector_array(self, vec, arr: np.ndarray) -> None:
+        """Fill a level vector from :meth:`vector_array`'s layout."""
+        if self.parallel:
+            self.set_whole(vec, np.asarray(arr, dtype=np.float64).reshape(self.box.shape))
+        else:
+            vec.setArray(np.ascontiguousarray(arr, dtype=np.float64))
 
     def destroy(self) -> None:
         """Free the PETSc objects."""
-        for obj in [self.ksp, self.x, self.b, *self._operators, *self._prolongations,
+        for obj in [self.ksp, self.x, self.b, *([self.x_prev] if self.x_prev else []),
+                    *self._operators, *self._prolongations,
                     *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
 
@@ -462,6 +514,9 @@ class NestedPoisson:
         the level's previous potential (:func:`grid.poisson_kernels.truncation_norm`),
         clipped to [RTOL_FLOOR, RTOL_CEILING] of ||b|| (``rtol`` for the first solve).
         It overrides a ``-ksp_rtol`` option.
+    guess : {"previous", "extrapolated"}
+        Initial guess of each level's solve (:class:`LevelPoisson`); "extrapolated"
+        needs the solves' times (``t`` of :meth:`solve`).
 
     Attributes
     ----------
@@ -483,7 +538,7 @@ class NestedPoisson:
     def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
                  mirror_z: bool | None = None, rtol: float = RTOL,
                  prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None,
-                 tolerance: str = "fixed"):
+                 tolerance: str = "fixed", guess: str = "previous"):
         if tolerance not in ("fixed", "truncation"):
             raise ValueError(f"tolerance = {tolerance!r}: fixed | truncation")
         self.tolerance = tolerance
@@ -506,7 +561,7 @@ class NestedPoisson:
         self._inserted = self._insert_options(_parse_options(options))
         try:
             self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
-                                        coarse_operator=coarse_operator)
+                                        coarse_operator=coarse_operator, guess=guess)
                            for g in geometries]
         finally:
             # the KSPs read the options once, at set-up: remove them at once so that they
@@ -557,13 +612,15 @@ class NestedPoisson:
         return interpolated_faces(phi_parent, self.geometries[level - 1],
                                   self.geometries[level], self.codes, mirror_z=self.mirror_z)
 
-    def solve(self, rho_levels) -> list[np.ndarray]:
+    def solve(self, rho_levels, t: float | None = None) -> list[np.ndarray]:
         """Potentials of all levels.
 
         Parameters
         ----------
         rho_levels : list of numpy.ndarray
             Density [g cm^-3] per level, shapes ``geometry.shape``.
+        t : float, optional
+            Time of the densities [s] (extrapolated initial guesses).
 
         Returns
         -------
@@ -572,10 +629,11 @@ class NestedPoisson:
         """
         rho_levels = self._check(rho_levels)
         for lv, rho in enumerate(rho_levels):
-            self.solve_level(lv, rho)
+            self.solve_level(lv, rho, t=t)
         return [p.copy() for p in self.phi]
 
-    def solve_level(self, lv: int, rho: np.ndarray, faces=None) -> np.ndarray:
+    def solve_level(self, lv: int, rho: np.ndarray, faces=None,
+                    t: float | None = None) -> np.ndarray:
         """Potential of one level from its density and given boundary values.
 
         Parameters
@@ -588,6 +646,8 @@ class NestedPoisson:
             Face potentials [erg g^-1] (:meth:`boundary_values` layout); default: the
             multipole faces (base) or the faces interpolated from the parent's last
             potential.  Time refinement passes faces interpolated in time.
+        t : float, optional
+            Time of the density [s] (extrapolated initial guesses).
 
         Returns
         -------
@@ -604,7 +664,7 @@ class NestedPoisson:
             rtol = self.levels[lv].truncation_rtol(float(np.linalg.norm(rhs)))
             self.levels[lv].set_rtol(self.rtol if rtol is None else rtol)
         try:
-            phi, stats = self.levels[lv].solve(rhs)
+            phi, stats = self.levels[lv].solve(rhs, t)
         except PoissonError as exc:
             raise PoissonError(f"level {lv}: {exc}") from None
         stats["level"] = lv
@@ -651,19 +711,29 @@ class NestedPoisson:
         for lev in self.levels:
             lev.reset()
 
-    def warm_start_state(self) -> list[np.ndarray]:
-        """The initial guesses of the next solve (one array per level), for checkpoints."""
-        if any(lev.parallel for lev in self.levels):  # whole arrays, as on one rank
-            return [lev.whole(lev.x).ravel() for lev in self.levels]
-        return [lev.x.getArray(readonly=True).copy() for lev in self.levels]
+    def warm_start_state(self) -> dict[str, np.ndarray]:
+        """What the next solves start from, for checkpoints: ``x_k`` (the last solution
+        of level k) and, with extrapolated guesses, ``xprev_k`` and ``times_k`` (the
+        times of the last two solves [s], NaN where unknown)."""
+        out = {}
+        for k, lev in enumerate(self.levels):
+            out[f"x_{k}"] = lev.vector_array(lev.x)
+            if lev.x_prev is not None:
+                out[f"xprev_{k}"] = lev.vector_array(lev.x_prev)
+                out[f"times_{k}"] = np.array([np.nan if t is None else t for t in lev.times])
+        return out
 
-    def restore_warm_start(self, arrays: list[np.ndarray]) -> None:
-        """Set the initial guesses of the next solve (from :meth:`warm_start_state`)."""
-        for lev, arr in zip(self.levels, arrays):
-            if lev.parallel:
-                lev.set_whole(lev.x, np.asarray(arr, dtype=np.float64).reshape(lev.box.shape))
-                continue
-            lev.x.setArray(np.ascontiguousarray(arr, dtype=np.float64))
+    def restore_warm_start(self, state: dict[str, np.ndarray]) -> None:
+        """Set what the next solves start from (:meth:`warm_start_state`; a state
+        without ``xprev_k`` starts the extrapolation afresh)."""
+        for k, lev in enumerate(self.levels):
+            lev.set_vector_array(lev.x, state[f"x_{k}"])
+            if lev.x_prev is not None and f"xprev_{k}" in state:
+                lev.set_vector_array(lev.x_prev, state[f"xprev_{k}"])
+                lev.times = [None if not np.isfinite(t) else float(t)
+                             for t in np.asarray(state[f"times_{k}"], dtype=np.float64)]
+            elif lev.x_prev is not None:
+                lev.times = [None, None]
 
     def close(self) -> None:
         """Free the PETSc objects and remove the options this solver added."""

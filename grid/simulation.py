@@ -187,7 +187,8 @@ class GridSimulation(Solver):
             rhos = [np.ascontiguousarray(lev.active("rho")) for lev in self.levels]
             if self.sink_system is not None:
                 rhos = self.sink_system.deposit(self.levels, rhos)
-            phis = self.gravity(rhos)
+            phis = (self.poisson.solve(rhos, t=self.t) if self.poisson is not None
+                    else self.gravity(rhos))
         except PoissonError as exc:
             where, _, detail = str(exc).partition(": ")
             raise NumericalFailure("Poisson solve", where, self.t, self.steps, detail) from None
@@ -461,8 +462,7 @@ class GridSimulation(Solver):
                 for name in self.FIELDS:
                     out[f"level_{k}_{name}"] = np.array(getattr(lev, name))
         if self.poisson is not None:
-            for k, x in enumerate(self.poisson.warm_start_state()):
-                out[f"poisson_x_{k}"] = x
+            out.update({f"poisson_{k}": x for k, x in self.poisson.warm_start_state().items()})
         if self.sink_system is not None:
             out.update(self.sink_system.checkpoint_state())
         return out
@@ -490,8 +490,8 @@ class GridSimulation(Solver):
                                    {k[len("subcycle_"):]: v for k, v in state.items()
                                     if k.startswith("subcycle_faces_")})
         if self.poisson is not None:
-            self.poisson.restore_warm_start(
-                [state[f"poisson_x_{k}"] for k in range(len(self.levels))])
+            self.poisson.restore_warm_start({k[len("poisson_"):]: v for k, v in state.items()
+                                             if k.startswith("poisson_")})
         if self.sink_system is not None:
             self.sink_system.restore_state(state)
 
@@ -601,7 +601,7 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
         return None, None
     solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
                            tolerance=spec.grid.poisson_tolerance,
-                           rtol=spec.grid.poisson_rtol)
+                           rtol=spec.grid.poisson_rtol, guess=spec.grid.poisson_guess)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 

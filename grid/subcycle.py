@@ -202,7 +202,7 @@ class Subcycler:
                 w = self._weight(k - 1, self.t[k])
                 fo, fn = self.faces_old[k], self.faces_new[k]
                 faces = tuple(a + w * (b - a) if a.size else a for a, b in zip(fo, fn))
-            phi = sim.poisson.solve_level(k, rho, faces)
+            phi = sim.poisson.solve_level(k, rho, faces, t=self.t[k])
         lev.active("phi")[...] = phi
         sim.timing["gravity_seconds"] += time.perf_counter() - t0
 

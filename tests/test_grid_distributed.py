@@ -35,9 +35,10 @@ def _run(monkeypatch, distributed: bool, extra=()):
     return sim, sim.diagnostics(), sim.checkpoint_state()
 
 
-@pytest.mark.parametrize("split", ["zeus", "second_order"])
-def test_distributed_path_is_the_single_rank_step(monkeypatch, split):
-    extra = [f"grid.time_scheme={split}"]
+@pytest.mark.parametrize("extra", [["grid.time_scheme=zeus"], ["grid.time_scheme=second_order"],
+                                   ["grid.poisson_guess=extrapolated"]],
+                         ids=["zeus", "second_order", "extrapolated-guess"])
+def test_distributed_path_is_the_single_rank_step(monkeypatch, extra):
     one, d1, s1 = _run(monkeypatch, False, extra)
     dist, d2, s2 = _run(monkeypatch, True, extra)
     assert d1 == d2

@@ -1,0 +1,100 @@
+"""Initial guesses of the Poisson solves (grid.poisson_guess).
+
+A Gaussian moving at a constant speed (a collapse between two steps, in miniature):
+with the previous potential as the guess the initial residual is first order in the
+step, with the last two extrapolated linearly in time it is second order, so at a
+displacement of 1% of a cell per solve it is smaller by about that factor and the
+multigrid V-cycles (which reduce a residual ~10x each here: 5 iterations to 1e-8 from a
+1% guess error) need at least one fewer.  Both stop at the same rtol, so they agree with
+the rtol = 1e-12 solution to within kappa(A) * rtol: kappa of the 7-point operator on
+32^3 cells with Dirichlet faces is (2 * 33 / pi)^2 = 441, a bound of 4.4e-6 relative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("petsc4py")
+
+from test_grid_poisson import MASS, SIGMA, single  # noqa: E402
+
+from bench.poisson import gaussian_density  # noqa: E402
+from cases.geometry import LevelGeometry  # noqa: E402
+from cases.units import G  # noqa: E402
+from grid.poisson import MAX_EXTRAPOLATION, NestedPoisson  # noqa: E402
+
+CELLS = 32
+STEP = 0.01  # displacement per solve [cells]
+KAPPA = (2.0 * (CELLS + 1) / np.pi) ** 2
+
+
+def _moved(g, cells):
+    return LevelGeometry(0, g.dx, (g.origin[0] - cells * g.dx,) + g.origin[1:], g.shape, 1)
+
+
+def _sequence(guess, rtol=1e-8, times=None, n=5):
+    g = single(CELLS)
+    solver = NestedPoisson([g], G=G, rtol=rtol, guess=guess)
+    its, weights, phis = [], [], []
+    for i in range(n):
+        t = None if times is None else times[i]
+        phis.append(solver.solve([gaussian_density(_moved(g, STEP * i), SIGMA, MASS)], t=t)[0])
+        its.append(solver.last_stats[0]["iterations"])
+        weights.append(solver.last_stats[0]["guess_weight"])
+    solver.close()
+    return its, weights, phis
+
+
+def test_extrapolated_guess_saves_iterations_and_keeps_the_answer():
+    times = [0.0, 1.0, 2.0, 3.0, 4.0]
+    prev, w_prev, phi_prev = _sequence("previous", times=times)
+    extr, w_extr, phi_extr = _sequence("extrapolated", times=times)
+    _, _, phi_exact = _sequence("previous", rtol=1e-12, times=times)
+    print("iterations previous", prev, "extrapolated", extr)
+    assert w_prev == [0.0] * 5
+    assert w_extr == [0.0, 0.0, 1.0, 1.0, 1.0]  # two timed solves are needed first
+    assert prev[:2] == extr[:2]
+    for a, b in zip(prev[2:], extr[2:]):
+        assert b <= a - 1
+    for phi in (phi_prev[-1], phi_extr[-1]):
+        rel = np.linalg.norm(phi - phi_exact[-1]) / np.linalg.norm(phi_exact[-1])
+        assert rel <= KAPPA * 1e-8
+
+
+def test_weight_follows_unequal_steps_and_is_clipped():
+    """The weight is (t - t_n) / (t_n - t_{n-1}): 0.5 after a step half as long, capped at
+    MAX_EXTRAPOLATION after a long one."""
+    _, w, _ = _sequence("extrapolated", times=[0.0, 2.0, 4.0, 5.0, 50.0])
+    assert w == [0.0, 0.0, 1.0, 0.5, MAX_EXTRAPOLATION]
+
+
+def test_a_solve_without_its_time_restarts_the_chain():
+    """After an untimed solve two timed ones are needed again before extrapolating."""
+    _, w, _ = _sequence("extrapolated", times=[0.0, 1.0, None, 3.0, 4.0])
+    assert w == [0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def test_warm_start_state_round_trips():
+    """A checkpointed solver continues with the same guesses: restoring the state into a
+    fresh solver gives the same next solution bit for bit."""
+    g = single(16)
+    rho = [gaussian_density(_moved(g, STEP * i), SIGMA, MASS) for i in range(4)]
+    a = NestedPoisson([g], G=G, guess="extrapolated")
+    for i in range(3):
+        a.solve([rho[i]], t=float(i))
+    state = a.warm_start_state()
+    assert set(state) == {"x_0", "xprev_0", "times_0"}
+    b = NestedPoisson([g], G=G, guess="extrapolated")
+    b.restore_warm_start(state)
+    pa = a.solve([rho[3]], t=3.0)[0]
+    pb = b.solve([rho[3]], t=3.0)[0]
+    assert a.last_stats[0]["guess_weight"] == b.last_stats[0]["guess_weight"] == 1.0
+    np.testing.assert_array_equal(pa, pb)
+    a.close()
+    b.close()
+
+
+def test_unknown_guess_is_refused():
+    with pytest.raises(ValueError, match="previous | extrapolated"):
+        NestedPoisson([single(8)], G=G, guess="quadratic")
