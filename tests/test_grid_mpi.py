@@ -148,3 +148,15 @@ def test_box_exchange_moves_the_held_values_exactly():
                          capture_output=True, text=True, timeout=300, env=_env())
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
     assert sorted(res.stdout.split("\n")[:2]) == ["ok 0", "ok 1"], res.stdout
+
+
+def test_extrapolated_guesses_on_two_ranks_checkpoint_and_resume(tmp_path):
+    """grid.poisson_guess = extrapolated keeps two potentials per level: spread over two
+    ranks, checkpointed there and resumed on one, the run reaches the one-rank run's
+    state to RTOL (the guesses change iterations, not the tolerance)."""
+    guess = ["--set", "grid.poisson_guess=extrapolated"]
+    _run(tmp_path / "one", 0.03, extra=guess)
+    _run(tmp_path / "two", 0.02, ranks=2, extra=guess)
+    _run(tmp_path / "two", 0.03, extra=[*guess, "--resume"])
+    diff = _largest_difference(_series(tmp_path / "one"), _series(tmp_path / "two"))
+    assert all(d <= RTOL for d in diff.values()), diff
