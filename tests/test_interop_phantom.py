@@ -220,3 +220,38 @@ def test_barotropic_export_to_a_code_without_that_law_is_refused(tmp_path, fmt):
     with pytest.raises(PeerFileError, match="isothermal' only.*phantom"):
         export_case(spec, fmt, tmp_path / fmt, until=1.3)
     assert not (tmp_path / fmt).exists() or not any((tmp_path / fmt).iterdir())
+
+
+BAROTROPIC = DATA.parent / "phantom_barotropic"
+
+
+def _in_options(path):
+    """name -> value string of a Phantom .in file (ours or Phantom's rewritten one)."""
+    out = {}
+    for line in path.read_text().splitlines():
+        body = line.split("!")[0]
+        if "=" in body and not body.lstrip().startswith("#"):
+            key, val = body.split("=", 1)
+            out[key.strip()] = val.strip()
+    return out
+
+
+def test_phantom_read_and_used_the_exported_barotropic_law(tmp_path):
+    """On real Phantom output: the options file Phantom rewrote after running the
+    exported bb93_bar (tau = 0.01) holds the EOS options sphgrid wrote, to the digits
+    Phantom prints (4 significant digits in E format: 5e-4; gamma to 8 decimals), and
+    the law Phantom reported setting up has rho_1 = tau 1e-13 and c_s of the case."""
+    spec = load_case("bb93_bar", ["sph.n_particles=5000", "eos.tau=0.01"])
+    files = export_case(spec, "phantom", tmp_path, until=1.3)
+    ours, theirs = _in_options(files[1]), _in_options(BAROTROPIC / "bb93_bar.in")
+    assert theirs["ieos"] == ours["ieos"] == "8"
+    for key in ("rhocrit0", "rhocrit1", "rhocrit2", "rhocrit3", "rhocrit4", "drhocrit"):
+        assert float(theirs[key]) == pytest.approx(float(ours[key]), rel=5e-4), key
+    for key in ("gamma1", "gamma2", "gamma3", "gamma4"):
+        assert float(theirs[key]) == pytest.approx(float(ours[key]), abs=5e-9), key
+    info = (BAROTROPIC / "eos_info.txt").read_text()
+    rho1 = [ln for ln in info.splitlines() if "rhocrit1 == rho1" in ln][0]
+    assert float(rho1.split("=")[-1].split()[0]) == pytest.approx(0.01 * 1e-13, rel=5e-4)
+    cs = [ln for ln in info.splitlines() if " cs " in ln][0]
+    assert float(cs.split("=")[-1].split()[0]) == pytest.approx(spec.eos.cs, rel=5e-4)
+    assert "rho1 <= rho < rho2: P = cs^2*rho1*(rho /rho1)^1.400" in info
