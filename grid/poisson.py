@@ -477,7 +477,7 @@ class LevelPoisson:
 
     def destroy(self) -> None:
         """Free the PETSc objects."""
-        for obj in [self.ksp, self.x, self.b, *([self.x_prev] if self.x_prev else []),
+        for obj in [self.ksp, self.x, self.b, *([self.x_prev] if self.x_prev is not None else []),
                     *self._operators, *self._prolongations,
                     *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
