@@ -125,3 +125,25 @@ def test_real_swift_output(tmp_path):
     assert np.max(np.abs(h / (gamma * h_swift / 2) - 1)) < SWIFT_H_TOLERANCE + 1e-7
     # SWIFT keeps the particles in [0, BoxSize]: the box centre is the cloud centre
     assert np.allclose(x, x_swift - box / 2, rtol=0, atol=1e-6 * ul)
+
+
+def test_snapshot_without_smoothing_lengths_imports(tmp_path):
+    """AREPO's gas cells (a moving mesh) and some GIZMO modes carry no SmoothingLength:
+    the peer's h only seeds sphgrid's h-rho iteration, so without it the same particles
+    give the same densities to the iteration's tolerance (6 H_TOLERANCE, as above)."""
+    spec = load_case("bb93", ["sph.n_particles=5000"])
+    first = tmp_path / "a"
+    import_run("phantom", [PHANTOM], spec, first, log=None)
+    snap_path = read_run(first).snapshots[0]
+    bare = tmp_path / "arepo_like.hdf5"
+    bare.write_bytes(snap_path.read_bytes())
+    with h5py.File(bare, "a") as f:
+        del f["PartType0/SmoothingLength"]
+    assert get_backend("gadget-hdf5").open(bare).h_peer is None
+    second = tmp_path / "b"
+    import_run("gadget-hdf5", [bare], spec, second, log=None)
+    with h5py.File(snap_path) as fa, h5py.File(read_run(second).snapshots[0]) as fb:
+        ia, ib = fa["PartType0/ParticleIDs"][()], fb["PartType0/ParticleIDs"][()]
+        ra = fa["PartType0/Density"][()][np.argsort(ia)]
+        rb = fb["PartType0/Density"][()][np.argsort(ib)]
+    assert np.max(np.abs(rb / ra - 1)) < 6 * H_TOLERANCE
