@@ -25,6 +25,12 @@ def export_case(spec: CaseSpec, fmt: str, out: str | Path, until: float | None =
     run name (default the case name).
     """
     out = Path(out)
+    if spec.sinks.enabled and fmt != "phantom":
+        raise PeerFileError(
+            f"export to {fmt} of a case with sinks.enabled: sphgrid maps sink particles to "
+            "Phantom only (Athena++ and GADGET-4 have no sink creation in the builds used; "
+            "SWIFT's sinks are its GEAR model with other creation criteria); set "
+            "sinks.enabled=false to export the gas alone")
     t_end = spec.time.t_end if until is None else float(until)
     name = name or spec.name
     if fmt == "phantom":

@@ -82,6 +82,10 @@ class PhantomBackend(Backend):
         except KeyError as exc:
             raise expected(path, "header values udist, umass, utime, massoftype and time",
                            f"no {exc.args[0]}") from None
+        if int(hd.get("nptmass", 0)) > 0:
+            raise expected(path, "a Phantom dump without sink particles (sphgrid does not "
+                           "read Phantom's sinks yet: their mass would be missing from the "
+                           "series)", f"nptmass = {int(hd['nptmass'])}")
         h = p["h"].astype(float)
         itype = p["itype"].astype(int) if "itype" in p else np.full(h.size, IGAS)
         gas = (itype == IGAS) & (h > 0.0)  # h < 0: accreted / dead particle
@@ -156,6 +160,53 @@ def _eos_rows(spec: CaseSpec) -> list[tuple[str, str, str]]:
     ]
 
 
+def sink_values(spec: CaseSpec, hfact: float) -> dict[str, float]:
+    """The case's SPH sink parameters as sphgrid's SPH resolves them (cgs): creation
+    density ``rho_create``, accretion radius ``r_acc`` and softening length ``eps``
+    (Newtonian beyond 2 eps), from :func:`sph.sinks.sink_setup`."""
+    from types import SimpleNamespace
+
+    from cases.derived import cloud_mass, critical_density
+    from cases.sinks import sink_params
+    from sph.sinks import sink_setup
+
+    n = spec.sph.n_particles
+    m_tot = cloud_mass(spec)
+    rho_crit = critical_density(m_tot, n, spec.sph.n_neigh, spec.eos.cs)
+    cgs = SimpleNamespace(density=1.0, length=1.0)
+    ks = sink_setup(sink_params(spec), cgs, m_tot / n, hfact, spec.sph.h_min, rho_crit,
+                    spec.sph.force_factor)
+    return {"rho_create": ks.rho_create, "r_acc": ks.r_acc, "eps": ks.eps}
+
+
+def _sink_rows(spec: CaseSpec, hfact: float) -> list[tuple[str, str, str]]:
+    """The .in file's sink options: none created unless ``sinks.enabled``; then Phantom's
+    creation (Bate, Bonnell & Price 1995 tests, as sphgrid's) at sphgrid's creation
+    density, accretion radius h_acc = r_acc, no new sink within r_crit = r_acc of another,
+    and spline softening of length eps for sink-gas and sink-sink gravity (Phantom
+    softens within 2 h_soft, as sphgrid within 2 eps; Phantom raises a sink-gas softening
+    to the gas particle's h, sphgrid does not: docs/phantom.md)."""
+    if not spec.sinks.enabled:
+        return [("isink_potential", "0", "sink potential"),
+                ("icreate_sinks", "0", "no sink creation (sinks.enabled = false)"),
+                ("h_soft_sinksink", "0.000", "softening length between sink particles"),
+                ("f_acc", "0.800", "particles < f_acc*h_acc accreted without checks")]
+    v = sink_values(spec, hfact)
+    udist = spec.cloud.radius
+    return [
+        ("isink_potential", "0", "sink potential 1/r, spline-softened"),
+        ("icreate_sinks", "1", "sink creation on (sinks.enabled)"),
+        ("rho_crit_cgs", f"{v['rho_create']:.6E}", "creation density [g/cm^3] (sinks.rho_create, "
+         "0: rho_crit of eq. 7 at this N)"),
+        ("r_crit", f"{v['r_acc'] / udist:.6E}", "no new sink within this of another (= h_acc)"),
+        ("h_acc", f"{v['r_acc'] / udist:.6E}", f"accretion radius ({v['r_acc']:.4e} cm)"),
+        ("h_soft_sinkgas", f"{v['eps'] / udist:.6E}", "softening length sink-gas (eps)"),
+        ("h_soft_sinksink", f"{v['eps'] / udist:.6E}", "softening length sink-sink (eps)"),
+        ("f_acc", "0.800", "particles < f_acc*h_acc accreted without checks (Phantom's "
+         "default; sphgrid checks every particle)"),
+    ]
+
+
 def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
              hfact: float) -> str:
     """The Phantom .in parameter file of an exported case."""
@@ -182,10 +233,7 @@ def _in_file(name: str, spec: CaseSpec, t_end_tff: float, utime: float,
         ("alphamax", f"{alpha_range(spec)[1]:.3f}", "MAXIMUM shock viscosity parameter"),
         ("beta", f"{spec.sph.av_beta:.3f}", "non-linear shock viscosity parameter"),
         *_eos_rows(spec),
-        ("isink_potential", "0", "sink potential"),
-        ("icreate_sinks", "0", "no sink creation (sphgrid's bb93 has none)"),
-        ("h_soft_sinksink", "0.000", "softening length between sink particles"),
-        ("f_acc", "0.800", "particles < f_acc*h_acc accreted without checks"),
+        *_sink_rows(spec, hfact),
         ("iexternalforce", "0", "no external force"),
         ("irealvisc", "0", "no physical viscosity"),
         ("shearparam", "0.100", "unused"),

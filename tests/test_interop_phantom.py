@@ -20,7 +20,7 @@ from interop.export import export_case
 from interop.formats import get_backend, guess_format
 from interop.importer import import_run
 from interop.phantom import G_PHANTOM, phantom_units
-from interop.phantom_format import read_dump
+from interop.phantom_format import read_dump, write_dump
 
 DATA = Path(__file__).parent / "data" / "peers" / "phantom"
 DUMPS = [DATA / "bb93_00020", DATA / "bb93_00022"]
@@ -255,3 +255,51 @@ def test_phantom_read_and_used_the_exported_barotropic_law(tmp_path):
     cs = [ln for ln in info.splitlines() if " cs " in ln][0]
     assert float(cs.split("=")[-1].split()[0]) == pytest.approx(spec.eos.cs, rel=5e-4)
     assert "rho1 <= rho < rho2: P = cs^2*rho1*(rho /rho1)^1.400" in info
+
+
+def test_sink_case_exports_sphgrids_sink_parameters(tmp_path):
+    """bb93_sinks to Phantom: creation on, at the creation density, accretion radius and
+    softening sphgrid's SPH resolves for the same N (sph.sinks.sink_setup), in Phantom's
+    code units (udist = R); other formats refuse a case with sinks."""
+    from cases.derived import cloud_mass, critical_density
+    from sph.density import h_factor
+
+    spec = load_case("bb93_sinks", ["sph.n_particles=5000"])
+    opts = _in_options(export_case(spec, "phantom", tmp_path / "p", until=1.3)[1])
+    rho_c = critical_density(cloud_mass(spec), 5000, spec.sph.n_neigh, spec.eos.cs)
+    m = cloud_mass(spec) / 5000
+    r_acc = 2 * max(h_factor(spec.sph.n_neigh) * (m / rho_c) ** (1 / 3), spec.sph.h_min)
+    R = spec.cloud.radius
+    assert opts["icreate_sinks"] == "1"
+    assert float(opts["rho_crit_cgs"]) == pytest.approx(rho_c, rel=1e-6)
+    assert float(opts["h_acc"]) == pytest.approx(r_acc / R, rel=1e-6)
+    assert float(opts["r_crit"]) == float(opts["h_acc"])
+    # sphgrid softens within 2 eps = r_soft = r_acc; Phantom within 2 h_soft
+    assert float(opts["h_soft_sinkgas"]) == pytest.approx(0.5 * r_acc / R, rel=1e-6)
+    assert float(opts["h_soft_sinksink"]) == float(opts["h_soft_sinkgas"])
+    plain = _in_options(export_case(load_case("bb93", ["sph.n_particles=5000"]), "phantom",
+                                    tmp_path / "q", until=1.3)[1])
+    assert plain["icreate_sinks"] == "0"
+    for fmt in ("athena++", "gadget-hdf5", "swift"):
+        with pytest.raises(PeerFileError, match="sinks.enabled"):
+            export_case(spec, fmt, tmp_path / fmt)
+
+
+def _type_of(arr):
+    """Phantom's type name of a numpy array (the writer's TYPES)."""
+    return {np.dtype("float64"): "real", np.dtype("float32"): "real4",
+            np.dtype("int64"): "int8", np.dtype("int32"): "int4",
+            np.dtype("int8"): "int1", np.dtype("int16"): "int2"}[arr.dtype.newbyteorder("=")]
+
+
+def test_dump_with_sink_particles_is_refused(tmp_path):
+    """A dump holding sinks is refused by name (their mass is not read yet), not
+    imported with the gas alone."""
+    d = read_dump(DUMPS[0])
+    header = [(d.header_types[k], k, v) for k, v in d.header.items()]
+    header = [(t, k, 2 if k == "nptmass" else v) for t, k, v in header]
+    bad = tmp_path / "with_sinks_00001"
+    blocks = [[(_type_of(a), k, a) for k, a in d.blocks[0].items()], []]
+    write_dump(bad, d.fileid, header, blocks)
+    with pytest.raises(PeerFileError, match="nptmass = 2"):
+        get_backend("phantom").open(bad)
