@@ -303,3 +303,16 @@ def test_dump_with_sink_particles_is_refused(tmp_path):
     write_dump(bad, d.fileid, header, blocks)
     with pytest.raises(PeerFileError, match="nptmass = 2"):
         get_backend("phantom").open(bad)
+
+
+def test_phantom_read_the_exported_sink_parameters(tmp_path):
+    """On real Phantom output: the options file Phantom rewrote holds the sink options
+    sphgrid exported, to the digits it prints (4 significant digits in E format: 5e-4;
+    lengths to 8 decimals of code units)."""
+    spec = load_case("bb93_sinks", ["sph.n_particles=5000"])
+    ours = _in_options(export_case(spec, "phantom", tmp_path, until=1.3)[1])
+    theirs = _in_options(DATA.parent / "phantom_sinks" / "bb93_sinks.in")
+    assert theirs["icreate_sinks"] == ours["icreate_sinks"] == "1"
+    assert float(theirs["rho_crit_cgs"]) == pytest.approx(float(ours["rho_crit_cgs"]), rel=5e-4)
+    for key in ("r_crit", "h_acc", "h_soft_sinkgas", "h_soft_sinksink"):
+        assert float(theirs[key]) == pytest.approx(float(ours[key]), abs=5e-9), key
