@@ -70,6 +70,8 @@ class ParticleSnapshot:
         used as the starting guess of sphgrid's own h-rho solve.
     provenance : dict
         What the file says: code, version, parameters as read.
+    sinks : cases.sinks.SinkState or None
+        The peer's sink particles (cgs), None when the file holds none.
     """
 
     t: float
@@ -79,6 +81,7 @@ class ParticleSnapshot:
     ids: np.ndarray
     h_peer: np.ndarray | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    sinks: Any = None
 
     @property
     def n(self) -> int:

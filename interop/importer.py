@@ -181,7 +181,7 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read, peer_se
                        attrs=attrs, command=command)
     writer.log(f"import of {len(snaps)} {backend.name} snapshots ({code}), "
                f"read in {t_read:.2f} s")
-    rows = []
+    rows, sinks = [], []
     for i, snap in enumerate(snaps):
         ts = time.perf_counter()
         state = m.measure(spec, snap)
@@ -191,7 +191,11 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read, peer_se
         row["wall_s"] = math.nan  # the peer's run time at this snapshot is not in its files
         if i == 0:
             writer.attrs.update(m.series_attrs(state))
+        sink_state = m.sinks(state) if hasattr(m, "sinks") else None
+        row["n_sinks"] = sink_state.n if sink_state is not None else 0
+        row["sink_mass"] = sink_state.total_mass if sink_state is not None else 0.0
         rows.append(row)
+        sinks.append(sink_state)
         snap_attrs = {"case": spec.name, "solver": kind,
                       "resolution": writer.resolution, "peer_code": code,
                       "peer_file": str(snap.provenance.get("file", ""))}
@@ -201,8 +205,8 @@ def _write(backend, kind, spec, snaps, tmp, m, command, log, t0, t_read, peer_se
         writer.log(msg)
         if log is not None:
             log(msg)
-    for row in _with_all_levels(rows):
-        writer.append(row, flush=False)
+    for row, sink_state in zip(_with_all_levels(rows), sinks):
+        writer.append(row, flush=False, sinks=sink_state)
     writer.close("complete", extra={"imported_snapshots": len(snaps),
                                     "import_s": time.perf_counter() - t0, **peer_seconds})
     meta = tomllib.loads((tmp / "run.toml").read_text())

@@ -29,9 +29,10 @@ STEPPING_ONLY = ("n_bins", "dt_min")
 class _MeasuredSolver(SphSolver):
     """An SphSolver whose first h-rho solve starts from given smoothing lengths."""
 
-    def __init__(self, spec: CaseSpec, particles: Particles, h_guess: np.ndarray | None):
+    def __init__(self, spec: CaseSpec, particles: Particles, h_guess: np.ndarray | None,
+                 sinks=None):
         self._h_guess = h_guess
-        super().__init__(spec, max_bins=1, particles=particles)
+        super().__init__(spec, max_bins=1, particles=particles, sinks=sinks)
 
     def _accelerations(self, active, vel_pred=None):
         if self._h_guess is not None:
@@ -45,7 +46,7 @@ def measure(spec: CaseSpec, snap: ParticleSnapshot) -> SphSolver:
     parts = Particles(pos=np.ascontiguousarray(snap.pos, dtype=float),
                       vel=np.ascontiguousarray(snap.vel, dtype=float),
                       mass=np.ascontiguousarray(snap.mass, dtype=float))
-    solver = _MeasuredSolver(spec, parts, snap.h_peer)
+    solver = _MeasuredSolver(spec, parts, snap.h_peer, sinks=snap.sinks)
     solver.ids = np.asarray(snap.ids, dtype=np.int64)
     solver.state.t = snap.t / solver.units.time
     solver.t_drift = solver.state.t
@@ -58,6 +59,12 @@ def series_row(solver: SphSolver) -> dict[str, float]:
     for k in STEPPING_ONLY:
         row.pop(k, None)
     return row
+
+
+def sinks(solver: SphSolver):
+    """The sinks of the measured state (cgs; None when there are none)."""
+    state = solver.sinks()
+    return state if state.n else None
 
 
 def write(solver: SphSolver, path, attrs) -> None:

@@ -82,10 +82,7 @@ class PhantomBackend(Backend):
         except KeyError as exc:
             raise expected(path, "header values udist, umass, utime, massoftype and time",
                            f"no {exc.args[0]}") from None
-        if int(hd.get("nptmass", 0)) > 0:
-            raise expected(path, "a Phantom dump without sink particles (sphgrid does not "
-                           "read Phantom's sinks yet: their mass would be missing from the "
-                           "series)", f"nptmass = {int(hd['nptmass'])}")
+        sinks = _sinks(path, d, udist, umass, utime) if int(hd.get("nptmass", 0)) else None
         h = p["h"].astype(float)
         itype = p["itype"].astype(int) if "itype" in p else np.full(h.size, IGAS)
         gas = (itype == IGAS) & (h > 0.0)  # h < 0: accreted / dead particle
@@ -102,7 +99,29 @@ class PhantomBackend(Backend):
                 "n_dead_or_other": int((~gas).sum()),
                 "n_sinks": int(hd.get("nptmass", 0)), "parameters": params}
         return ParticleSnapshot(t=t, pos=pos, vel=vel, mass=mass, ids=ids,
-                                h_peer=h[gas] * udist, provenance=prov)
+                                h_peer=h[gas] * udist, provenance=prov, sinks=sinks)
+
+
+def _sinks(path: Path, d, udist: float, umass: float, utime: float):
+    """The sink particles of a dump (array block 2: ``x y z m spinx spiny spinz tbirth``
+    ... and ``vx vy vz``, Phantom's ``xyzmh_ptmass`` and ``vxyz_ptmass``) as a SinkState
+    (cgs); ids in file order, formation times NaN where the dump has no ``tbirth``."""
+    from cases.sinks import SinkState
+
+    n = int(d.header["nptmass"])
+    b = d.blocks[1] if len(d.blocks) > 1 else {}
+    missing = [k for k in ("x", "y", "z", "m", "vx", "vy", "vz") if k not in b]
+    if missing:
+        raise expected(path, f"{n} sink particles with x y z m vx vy vz (array block 2)",
+                       f"no {', '.join(missing)}")
+    if any(b[k].size != n for k in ("x", "m", "vx")):
+        raise expected(path, f"{n} sink particles (nptmass)", f"{b['m'].size} in block 2")
+    pos = np.column_stack([b["x"], b["y"], b["z"]]) * udist
+    vel = np.column_stack([b["vx"], b["vy"], b["vz"]]) * (udist / utime)
+    spin = (np.column_stack([b["spinx"], b["spiny"], b["spinz"]]) * umass * udist**2 / utime
+            if all(k in b for k in ("spinx", "spiny", "spinz")) else np.zeros((n, 3)))
+    t_form = b["tbirth"] * utime if "tbirth" in b else np.full(n, np.nan)
+    return SinkState(np.arange(n), b["m"] * umass, pos, vel, spin, t_form)
 
 
 register(PhantomBackend())

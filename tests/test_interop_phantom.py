@@ -292,17 +292,62 @@ def _type_of(arr):
             np.dtype("int8"): "int1", np.dtype("int16"): "int2"}[arr.dtype.newbyteorder("=")]
 
 
-def test_dump_with_sink_particles_is_refused(tmp_path):
-    """A dump holding sinks is refused by name (their mass is not read yet), not
-    imported with the gas alone."""
+def _dump_with_sinks(path, sink_mass, sink_pos, sink_vel):
+    """A real Phantom dump (DUMPS[0]) with sink particles added in Phantom's layout: array
+    block 2 holding ``xyzmh_ptmass`` (x y z m h hsoft maccreted spinx spiny spinz tlast
+    ... tbirth, code units) and ``vxyz_ptmass`` (vx vy vz), ``nptmass`` in the header."""
     d = read_dump(DUMPS[0])
-    header = [(d.header_types[k], k, v) for k, v in d.header.items()]
-    header = [(t, k, 2 if k == "nptmass" else v) for t, k, v in header]
-    bad = tmp_path / "with_sinks_00001"
-    blocks = [[(_type_of(a), k, a) for k, a in d.blocks[0].items()], []]
-    write_dump(bad, d.fileid, header, blocks)
-    with pytest.raises(PeerFileError, match="nptmass = 2"):
-        get_backend("phantom").open(bad)
+    n = len(sink_mass)
+    header = [(d.header_types[k], k, n if k == "nptmass" else v) for k, v in d.header.items()]
+    zeros = np.zeros(n)
+    cols = {"x": sink_pos[:, 0], "y": sink_pos[:, 1], "z": sink_pos[:, 2], "m": sink_mass,
+            "h": np.full(n, 0.05), "hsoft": np.full(n, 0.025), "maccreted": zeros,
+            "spinx": zeros, "spiny": zeros, "spinz": np.full(n, 1e-6), "tlast": zeros,
+            "tbirth": np.full(n, 1.2), "vx": sink_vel[:, 0], "vy": sink_vel[:, 1],
+            "vz": sink_vel[:, 2]}
+    blocks = [[(_type_of(a), k, a) for k, a in d.blocks[0].items()],
+              [("real", k, np.asarray(v, dtype=np.float64)) for k, v in cols.items()]]
+    write_dump(path, d.fileid, header, blocks)
+    return d
+
+
+def test_dump_with_sink_particles_imports_gas_and_sinks(tmp_path, spec):
+    """Phantom's sinks (array block 2 of the documented dump layout; written here into a
+    real dump, since the Phantom runs of this project formed none): the series counts
+    them, the mass is gas + sinks to round-off (1e-12) and the per-sink record holds
+    their masses and positions in cgs."""
+    udist, umass, utime = (float(read_dump(DUMPS[0]).header[k])
+                           for k in ("udist", "umass", "utime"))
+    m = np.array([0.01, 0.02])
+    x = np.array([[0.1, 0.0, 0.0], [-0.1, 0.05, 0.0]])
+    v = np.array([[0.0, 0.3, 0.0], [0.0, -0.15, 0.0]])
+    path = tmp_path / "bb93_00020"
+    _dump_with_sinks(path, m, x, v)
+    snap = get_backend("phantom").open(path)
+    assert snap.sinks.n == 2
+    np.testing.assert_allclose(snap.sinks.mass, m * umass, rtol=1e-15)
+    np.testing.assert_allclose(snap.sinks.pos, x * udist, rtol=1e-15)
+    np.testing.assert_allclose(snap.sinks.t_form, 1.2 * utime, rtol=1e-15)
+    out = tmp_path / "run"
+    import_run("phantom", [path], spec, out, log=None)
+    run = read_run(out)
+    gas = snap.mass.sum()
+    assert float(run.series["n_sinks"].values[0]) == 2
+    assert float(run.series["mass"].values[0]) == pytest.approx(gas + m.sum() * umass,
+                                                                rel=1e-12)
+    np.testing.assert_allclose(np.sort(run.series["sink_m"].values[0]), m * umass, rtol=1e-12)
+
+
+def test_dump_with_a_short_sink_block_is_refused(tmp_path):
+    """nptmass larger than the sink block: a clear error naming the file."""
+    path = tmp_path / "bb93_00020"
+    _dump_with_sinks(path, np.array([0.01]), np.zeros((1, 3)), np.zeros((1, 3)))
+    d = read_dump(path)
+    header = [(d.header_types[k], k, 3 if k == "nptmass" else v) for k, v in d.header.items()]
+    blocks = [[(_type_of(a), k, a) for k, a in b.items()] for b in d.blocks]
+    write_dump(path, d.fileid, header, blocks)
+    with pytest.raises(PeerFileError, match="3 sink particles"):
+        get_backend("phantom").open(path)
 
 
 def test_phantom_read_the_exported_sink_parameters(tmp_path):
