@@ -1,7 +1,9 @@
-"""Global step against subcycling on two grid run folders (docs/grid.md, 'Time refinement').
+"""Two grid run folders against the criteria of the grid's scheme checks (docs/grid.md:
+'Time refinement', the extrapolated Poisson guess).
 
-    python tools/refinement_table.py RUN_GLOBAL RUN_SUBCYCLE
+    python tools/refinement_table.py RUN_A RUN_B [--labels A,B]
 
+(default labels: global, subcycle)
 (a RUN may also be a series file, e.g. docs/reproduction/series/grid.nc)
 
 Prints the rho_max crossing times of 1e-15, 1e-14, 1e-13 g/cm^3 and rho_cen at 1.0, 1.1,
@@ -61,13 +63,18 @@ def cost(run: Path, ds) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 2:
+    labels = ("global", "subcycle")
+    if "--labels" in argv:
+        k = argv.index("--labels")
+        labels = tuple(argv[k + 1].split(",")) if k + 1 < len(argv) else ()
+        argv = argv[:k] + argv[k + 2:]
+    if len(argv) != 2 or len(labels) != 2:
         print(__doc__)
         return 2
     runs = [Path(a) for a in argv]
     a, b = (load(r) for r in runs)
     ok = True
-    print(f"{'quantity':28s} {'global':>12s} {'subcycle':>12s} {'difference':>12s}  within")
+    print(f"{'quantity':28s} {labels[0]:>12s} {labels[1]:>12s} {'difference':>12s}  within")
     for th in THRESHOLDS:
         ta, tb = crossing_time(a, "rho_max", th), crossing_time(b, "rho_max", th)
         if ta is None or tb is None:
@@ -85,9 +92,9 @@ def main(argv: list[str]) -> int:
         ok &= abs(d) <= MAX_REL
         print(f"rho_cen({t:.2f}) [g/cm^3]       {va:12.4e} {vb:12.4e} {d:+12.2%}  "
               f"{abs(d) <= MAX_REL}")
-    for name, ds in zip(("global", "subcycle"), (a, b)):
+    for name, ds in zip(labels, (a, b)):
         print(name, "drift to 1.2 t_ff:", json.dumps(drifts(ds)))
-    for name, run, ds in zip(("global", "subcycle"), runs, (a, b)):
+    for name, run, ds in zip(labels, runs, (a, b)):
         print(name, "cost:", json.dumps(cost(run, ds)))
     print("all within the criteria:", bool(ok))
     return 0
