@@ -199,11 +199,7 @@ def test_barotropic_export_is_phantoms_law_with_the_papers_breaks(tmp_path, tau)
     spec = load_case("bb93_bar", ["sph.n_particles=5000", f"eos.tau={tau}"])
     files = export_case(spec, "phantom", tmp_path, until=1.3)
     assert read_dump(files[0]).header["ieos"] == 8
-    opts = {}
-    for line in files[1].read_text().splitlines():
-        if "=" in line and not line.lstrip().startswith("#"):
-            key, val = line.split("!")[0].split("=")
-            opts[key.strip()] = val.strip()
+    opts = _in_options(files[1])
     assert opts["ieos"] == "8" and float(opts["rhocrit0"]) == 0.0
     num = {k: float(v) for k, v in opts.items() if k.startswith(("rhocrit", "gamma"))}
     eos = eos_params(spec)
