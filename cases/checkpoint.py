@@ -5,7 +5,8 @@ snapshot counters, wall time so far) as attributes and the solver's state (the
 dict of arrays and scalars that ``solver.checkpoint_state()`` returns) in the
 group ``state``.  It is written to a temporary file, flushed, fsynced and
 renamed, so that a crash during a write leaves the previous checkpoint intact.
-The newest two are kept.
+The newest two are kept.  The series up to the checkpoint's time is kept in
+it too (group ``series``), so that resuming restores every row written before.
 """
 
 from __future__ import annotations
@@ -65,8 +66,12 @@ def state_nbytes(state: dict[str, Any]) -> int:
 
 
 def write_checkpoint(run_dir: Path, index: int, driver: dict[str, Any],
-                     state: dict[str, Any]) -> Path:
+                     state: dict[str, Any], series: dict[str, Any] | None = None) -> Path:
     """Write checkpoint ``index`` atomically; returns its path.
+
+    ``series`` (``RunWriter.series_record()``) is the series up to the checkpoint's
+    time, kept in the group ``series`` so that a resumed run does not depend on
+    series.nc having been rewritten at the checkpoint.
 
     Raises :class:`CheckpointError` (the previous checkpoint stays intact) when the
     disk is full or the folder is not writable.
@@ -82,6 +87,8 @@ def write_checkpoint(run_dir: Path, index: int, driver: dict[str, Any],
                 f.attrs[k] = v
             f.attrs["complete"] = True
             _put(f, "state", state)
+            if series is not None:
+                _put(f, "series", series)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -112,6 +119,16 @@ def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     except (OSError, KeyError) as exc:
         raise CheckpointError(f"{path} cannot be read ({exc})") from None
     return driver, state
+
+
+def read_checkpoint_series(path: Path) -> dict[str, Any] | None:
+    """The series record a checkpoint holds (``write_checkpoint``), None when it holds
+    none (checkpoints written before the series was kept in them)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return _get(f["series"]) if "series" in f else None
+    except OSError as exc:
+        raise CheckpointError(f"{path} cannot be read ({exc})") from None
 
 
 def newest_valid_checkpoint(run_dir: Path) -> tuple[Path, dict, dict] | None:

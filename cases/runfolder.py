@@ -29,6 +29,7 @@ import sys
 import time
 import tomllib
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,9 @@ REQUIRED_ATTRS = ("case", "solver", "resolution")
 STATES = ("running", "complete", "failed", "interrupted")
 #: Wall-clock seconds between rewrites of series.nc during a run.
 FLUSH_INTERVAL_S = 10.0
+#: A rewrite of series.nc waits at least this many times the last rewrite's duration,
+#: so that rewriting a long series costs at most ~2% of a run.
+FLUSH_COST_FACTOR = 50.0
 
 
 class RunFolderError(UserError, RuntimeError):
@@ -152,13 +156,16 @@ def provenance(command: list[str] | None = None) -> dict[str, Any]:
     """Package versions, git commit, command line, threads, host and time."""
     versions = {"python": platform.python_version()}
     for mod in ("numpy", "numba", "scipy", "h5py", "xarray", "petsc4py"):
+        # a module the run has loaded reports itself; any other is read from its installed
+        # metadata, so that recording provenance never imports (and initialises) PETSc
         m = sys.modules.get(mod)
-        if m is None:
-            try:
-                m = __import__(mod)
-            except ImportError:
-                continue
-        versions[mod] = getattr(m, "__version__", "?")
+        if m is not None:
+            versions[mod] = getattr(m, "__version__", "?")
+            continue
+        try:
+            versions[mod] = metadata.version(mod)
+        except metadata.PackageNotFoundError:
+            continue
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
@@ -247,6 +254,7 @@ class RunWriter:
         self.rows: list[dict[str, float]] = []
         self.sink_rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self._last_flush = -math.inf
+        self._flush_cost = 0.0
         self.previous_status: dict[str, Any] = {}
         self.provenance = provenance(command)
         meta = {"run": {"solver": solver, "case": spec.name, "resolution": resolution,
@@ -257,13 +265,15 @@ class RunWriter:
 
     @classmethod
     def resume(cls, path: str | Path, spec: CaseSpec, t_resume: float,
-               snapshots_kept: int) -> RunWriter:
+               snapshots_kept: int, record: dict[str, Any] | None = None) -> RunWriter:
         """Reopen a run folder to continue it from time ``t_resume`` [s].
 
         Refuses a folder whose spec differs from ``spec`` (naming the keys).
-        Series rows after ``t_resume`` and snapshots numbered ``snapshots_kept``
-        or higher (written after the checkpoint) are dropped, so that the
-        continued run leaves no gaps and no duplicates.
+        The series rows are those of ``record`` (:meth:`series_record`, as the
+        checkpoint holds them) or, without one, series.nc's; rows after
+        ``t_resume`` and snapshots numbered ``snapshots_kept`` or higher (written
+        after the checkpoint) are dropped, so that the continued run leaves no gaps
+        and no duplicates.
         """
         import xarray as xr
 
@@ -288,16 +298,21 @@ class RunWriter:
         self.rows = []
         self.sink_rows = []
         self._last_flush = -math.inf
+        self._flush_cost = 0.0
         with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
             self.attrs = {k: v for k, v in ds.attrs.items()
                           if k not in ("case", "solver", "resolution", "t_ff_quoted")}
-            keys = [k for k in ds.data_vars if ds[k].dims == ("time",)]
-            records = read_sink_records(ds)
-            for i in range(ds.sizes["time"]):
-                row = {k: float(ds[k].values[i]) for k in keys}
-                if row["t"] <= t_resume * (1 + 1e-12):
-                    self.rows.append(row)
-                    self.sink_rows.append(records[i])
+            if record is None:
+                keys = [k for k in ds.data_vars if ds[k].dims == ("time",)]
+                values = np.stack([ds[k].values for k in keys], axis=1)
+                records = read_sink_records(ds)
+            else:
+                keys, values, records = _rows_of_record(record)
+        for i in range(values.shape[0]):
+            row = {k: float(v) for k, v in zip(keys, values[i])}
+            if row["t"] <= t_resume * (1 + 1e-12):
+                self.rows.append(row)
+                self.sink_rows.append(records[i])
         try:
             self.previous_status = json.loads((path / "status.json").read_text())
         except (OSError, ValueError):
@@ -340,8 +355,10 @@ class RunWriter:
         the per-sink record (:data:`SINK_VARIABLES`).
 
         series.nc is rewritten when ``flush`` is true, not when it is false, and by
-        default when :data:`FLUSH_INTERVAL_S` of wall time have passed since the last
-        write (a rewrite costs ~0.1-0.2 s); :meth:`flush` and :meth:`close` write it too.
+        default when :data:`FLUSH_INTERVAL_S` of wall time, and at least
+        :data:`FLUSH_COST_FACTOR` times the last rewrite's duration, have passed since
+        the last write (a rewrite costs ~0.1-0.4 s); :meth:`flush` and :meth:`close`
+        write it too.
         """
         missing = [k for k in SERIES_VARIABLES if k not in row]
         if missing:
@@ -351,9 +368,24 @@ class RunWriter:
         self.rows.append({k: float(v) for k, v in row.items()})
         self.sink_rows.append(_sink_record(sinks))
         if flush is None:
-            flush = time.monotonic() - self._last_flush >= FLUSH_INTERVAL_S
+            flush = time.monotonic() - self._last_flush >= max(
+                FLUSH_INTERVAL_S, FLUSH_COST_FACTOR * self._flush_cost)
         if flush:
             self.flush()
+
+    def series_record(self) -> dict[str, Any]:
+        """The rows so far as arrays, for a checkpoint to hold (:meth:`resume` reads it).
+
+        ``keys`` (K,) str, ``values`` (T, K) float64 (NaN where a row lacks a key), and
+        the per-sink record ``sink_ids`` (S,), ``sink_m`` (T, S), ``sink_x``,
+        ``sink_v`` (T, S, 3), cgs, NaN while a sink does not exist.
+        """
+        keys = list(dict.fromkeys(k for r in self.rows for k in r))
+        values = np.array([[r.get(k, np.nan) for k in keys] for r in self.rows],
+                          dtype=np.float64).reshape(len(self.rows), len(keys))
+        ids, m, x, v = _sink_arrays(self.sink_rows)
+        return {"keys": np.array(keys, dtype=object).astype("S"), "values": values,
+                "sink_ids": ids, "sink_m": m, "sink_x": x, "sink_v": v}
 
     def dataset(self):
         """The series so far as an xarray Dataset: every variable any row holds, in the
@@ -381,10 +413,12 @@ class RunWriter:
         ds = self.dataset()
         tmp = self.path / ".series.nc.tmp"
         ensure_space(self.path, 2 * ds.nbytes + 16 * 1024, "series.nc")
+        start = time.monotonic()
         try:
             ds.to_netcdf(tmp, engine="h5netcdf")
             os.replace(tmp, self.path / "series.nc")
             self._last_flush = time.monotonic()
+            self._flush_cost = self._last_flush - start
         except (OSError, RuntimeError) as exc:
             tmp.unlink(missing_ok=True)
             raise storage_error(self.path / "series.nc", exc) from None
@@ -408,11 +442,11 @@ def _sink_record(sinks: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return (sinks.ids.copy(), sinks.mass.copy(), sinks.pos.copy(), sinks.vel.copy())
 
 
-def _with_sink_records(ds, records):
-    """``ds`` with the per-sink variables of :data:`SINK_VARIABLES` (none: no sink ever)."""
-    ids = np.unique(np.concatenate([r[0] for r in records])) if records else np.zeros(0)
-    if ids.size == 0:
-        return ds
+def _sink_arrays(records):
+    """(ids (S,), m (T, S), x (T, S, 3), v (T, S, 3)) of per-row sink records, NaN where
+    a sink does not exist at a row; S = 0 when no sink ever existed."""
+    ids = (np.unique(np.concatenate([r[0] for r in records])) if records
+           else np.zeros(0, np.int64)).astype(np.int64)
     nt, ns = len(records), ids.size
     m = np.full((nt, ns), np.nan)
     x = np.full((nt, ns, 3), np.nan)
@@ -420,6 +454,34 @@ def _with_sink_records(ds, records):
     for i, (rid, rm, rx, rv) in enumerate(records):
         col = np.searchsorted(ids, rid)
         m[i, col], x[i, col], v[i, col] = rm, rx, rv
+    return ids, m, x, v
+
+
+def _sink_records_of(ids, m, x, v):
+    """Per row, the (ids, mass, pos, vel) of the sinks that exist then (inverse of
+    :func:`_sink_arrays`)."""
+    out = []
+    for i in range(m.shape[0]):
+        on = np.isfinite(m[i])
+        out.append((ids[on].copy(), m[i, on].copy(), x[i, on].copy(), v[i, on].copy()))
+    return out
+
+
+def _rows_of_record(record: dict[str, Any]):
+    """(keys, values (T, K), sink records) of a :meth:`RunWriter.series_record`."""
+    keys = [k.decode() if isinstance(k, bytes) else str(k) for k in record["keys"]]
+    values = np.asarray(record["values"], dtype=np.float64).reshape(-1, len(keys))
+    records = _sink_records_of(np.asarray(record["sink_ids"], dtype=np.int64),
+                               np.asarray(record["sink_m"]), np.asarray(record["sink_x"]),
+                               np.asarray(record["sink_v"]))
+    return keys, values, records
+
+
+def _with_sink_records(ds, records):
+    """``ds`` with the per-sink variables of :data:`SINK_VARIABLES` (none: no sink ever)."""
+    ids, m, x, v = _sink_arrays(records)
+    if ids.size == 0:
+        return ds
     ds = ds.assign_coords(sink=("sink", ids.astype(np.int64)), xyz=("xyz", ["x", "y", "z"]))
     ds["sink_m"] = (("time", "sink"), m)
     ds["sink_x"] = (("time", "sink", "xyz"), x)
@@ -435,15 +497,9 @@ def read_sink_records(ds) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     nt = ds.sizes["time"]
     if "sink_m" not in ds:
         return [_sink_record(None) for _ in range(nt)]
-    ids = np.asarray(ds["sink"].values, dtype=np.int64)
-    m = np.asarray(ds["sink_m"].values)
-    x = np.asarray(ds["sink_x"].values)
-    v = np.asarray(ds["sink_v"].values)
-    out = []
-    for i in range(nt):
-        on = np.isfinite(m[i])
-        out.append((ids[on].copy(), m[i, on].copy(), x[i, on].copy(), v[i, on].copy()))
-    return out
+    return _sink_records_of(np.asarray(ds["sink"].values, dtype=np.int64),
+                            np.asarray(ds["sink_m"].values), np.asarray(ds["sink_x"].values),
+                            np.asarray(ds["sink_v"].values))
 
 
 @dataclass

@@ -206,7 +206,6 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
         nonlocal ck_index, last_ck_wall
         if not can_ck:
             return None
-        writer.flush()  # the series on disk must reach the checkpoint's time
         driver = {"t": solver.t, "steps": solver.steps, "wall_s": elapsed(),
                   "snap_index": snap_index, "next_snap": next_snap, "next_output": next_output,
                   "checkpoint_index": ck_index, "guard_broken": guard_broken,
@@ -216,7 +215,10 @@ def run_simulation(solver: Solver, writer: RunWriter, spec: CaseSpec,
             ck_index += 1
             last_ck_wall = time.perf_counter()
             return None
-        path = write_checkpoint(writer.path, ck_index, driver, state)
+        # the checkpoint holds the series itself: series.nc is rewritten on its own
+        # schedule, not at every checkpoint
+        path = write_checkpoint(writer.path, ck_index, driver, state,
+                                series=writer.series_record())
         writer.log(f"checkpoint {path.name} at t/t_ff = {solver.t / t_unit:.4f}")
         ck_index += 1
         last_ck_wall = time.perf_counter()

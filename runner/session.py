@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from cases.checkpoint import CheckpointError, newest_valid_checkpoint
+from cases.checkpoint import CheckpointError, newest_valid_checkpoint, read_checkpoint_series
 from cases.errors import NumericalFailure, UserError
 from cases.runfolder import RunFolderError, RunWriter, folder_holds_run
 from cases.solver import SolverEntry
@@ -73,7 +73,8 @@ def _open_run(entry, spec, out, force, resume, options):
         if not sim.supports_checkpoints:
             raise RunFolderError(f"the {entry.name} solver cannot resume from checkpoints")
         barrier()  # every rank has read the checkpoint before rank 0 opens the folder
-        writer = (RunWriter.resume(out, spec, driver["t"], int(driver["snap_index"]))
+        writer = (RunWriter.resume(out, spec, driver["t"], int(driver["snap_index"]),
+                                   record=read_checkpoint_series(path))
                   if rank == 0 else NullWriter(out))
         sim.restore_state(state)
         writer.log(f"resumed from {path.name} at t/t_ff = "

@@ -58,6 +58,26 @@ def test_resume_gives_the_same_series_as_an_uninterrupted_run(tmp_path):
     assert status(part)["state"] == "complete"
 
 
+def test_resume_takes_the_series_from_the_checkpoint(tmp_path):
+    """Checkpoints hold the series: a resume whose series.nc was last rewritten long
+    before the checkpoint (here: cut back to its first two rows) still continues
+    without a gap, and gives the uninterrupted run's series."""
+    full = tmp_path / "full"
+    assert run_case(toy_entry(dt=DT), SPEC, full, until=0.6, quiet=True) == 0
+    part = tmp_path / "part"
+    assert run_case(toy_entry(dt=DT), SPEC, part, until=0.35, quiet=True) == 0
+    path, driver, _ = newest_valid_checkpoint(part)
+    record = ck.read_checkpoint_series(path)
+    t_rows = record["values"][:, [k.decode() for k in record["keys"]].index("t")]
+    assert t_rows[-1] == pytest.approx(driver["t"], rel=1e-12)
+    series(part).isel(time=slice(0, 2)).to_netcdf(part / "series.nc", engine="h5netcdf")
+    assert run_case(toy_entry(dt=DT), SPEC, part, until=0.6, quiet=True,
+                    resume=True) == 0
+    a, b = series(full), series(part)
+    for v in ("t", "rho_max", "e_kin"):
+        np.testing.assert_array_equal(a[v].values, b[v].values)
+
+
 def test_resume_refuses_a_different_spec(tmp_path):
     out = tmp_path / "r"
     run_case(toy_entry(dt=DT), SPEC, out, until=0.25, quiet=True)

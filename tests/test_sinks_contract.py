@@ -92,3 +92,26 @@ def test_resumed_writer_keeps_the_record_up_to_the_checkpoint(tmp_path):
     r.close()
     m = read_run(tmp_path / "run").series["sink_m"].values
     assert m[0, 0] == 1.0 and np.isnan(m[1, 0])
+
+
+def test_a_checkpoint_record_restores_the_rows_and_sinks_series_nc_lacks(tmp_path):
+    """A resume from a checkpoint's series record restores the rows (and the per-sink
+    record) written after series.nc was last rewritten."""
+    spec = load_case("bb93")
+    w = RunWriter(tmp_path / "run", spec, "sph", "N=1")
+    s = SinkState.empty()
+    w.append(_row(1.0), sinks=None, flush=True)  # series.nc holds this row only
+    s.append(1.0, [1, 2, 3], [4, 5, 6], [0, 0, 0], 0.5)
+    w.append(_row(2.0), sinks=s, flush=False)
+    w.append(_row(3.0), sinks=s, flush=False)
+    record = w.series_record()
+    w._log.close()
+    w._lock.close()  # the process dies: series.nc was not rewritten after t = 1
+    r = RunWriter.resume(tmp_path / "run", spec, t_resume=2.0, snapshots_kept=0,
+                         record=record)
+    assert [row["t"] for row in r.rows] == [1.0, 2.0]
+    assert [rec[0].tolist() for rec in r.sink_rows] == [[], [0]]
+    r.close()
+    ds = read_run(tmp_path / "run").series
+    assert ds["t"].values.tolist() == [1.0, 2.0]
+    assert np.isnan(ds["sink_m"].values[0, 0]) and ds["sink_m"].values[1, 0] == 1.0
