@@ -8,7 +8,10 @@ For each particle number N (with its end time) the script
 2. runs Phantom on it (``OMP_NUM_THREADS`` threads) and sphgrid on the same case
    (``sphgrid run bb93 --solver sph``, ``NUMBA_NUM_THREADS`` threads), one after the other;
 3. reports for both the wall and CPU time of the whole process (children's rusage),
-   the steps, the ratio sphgrid / Phantom and rho_max at 1.0, 1.1 and 1.2 t_ff
+   the steps, the particle updates (sphgrid: its count; Phantom: the sum of the
+   particles each step moved, which it logs for every step at ``iverbose = 1``, set
+   here), the wall time per update, the ratio sphgrid / Phantom and rho_max at 1.0,
+   1.1 and 1.2 t_ff
    (Phantom: ``m (hfact / h_min)^3`` from its dumps; sphgrid: ``series.nc``), with the
    load average before and after each run.
 
@@ -20,6 +23,12 @@ Usage (from the repository, with Phantom built as in its BUILD.md)::
 
     python tools/bench_phantom.py --phantom /work/peers/phantom/src/bin/phantom \\
         --n 10000:1.30 --n 30000:1.28 --n 100000:1.26 --out runs/bench_phantom
+
+``--sphgrid-set LABEL:KEY=VALUE`` (repeatable) gives the labelled run one more case
+setting, e.g. ``--sphgrid-cmd "phantom-courant=sphgrid" --sphgrid-set
+"phantom-courant:sph.courant=0.66"`` for sphgrid at Phantom's Courant step in
+subsonic flow (sphgrid's signal speed is ``c + 1.2 (alpha c + beta mu)``, 2.2 c at
+rest; Phantom's is ``c`` there, docs/performance.md).
 
 ``--sphgrid-cmd LABEL=CMD`` (repeatable) replaces the ``sphgrid`` command, e.g. to time two
 checkouts after the same Phantom run: ``--sphgrid-cmd "after=sphgrid" --sphgrid-cmd
@@ -92,6 +101,18 @@ def _phantom_steps(log: Path) -> int | None:
     return int(hits[-1]) if hits else None
 
 
+def _phantom_updates(log: Path) -> int | None:
+    """Particle updates of a Phantom run: the sum of 'moved N' over its step lines."""
+    hits = re.findall(r"moved\s+(\d+)\s+in", log.read_text(errors="replace"))
+    return sum(int(x) for x in hits) if hits else None
+
+
+def _verbose_steps(infile: Path) -> None:
+    """Set ``iverbose = 1`` in a Phantom .in file, so that every step is logged."""
+    text = re.sub(r"(?m)^(\s*iverbose\s*=\s*)-?\d+", r"\g<1>1", infile.read_text())
+    infile.write_text(text)
+
+
 def _sphgrid_results(run: Path, tff: float) -> dict:
     """rho_max at CHECK_TIMES, the run's own wall time, steps and substeps (run folder)."""
     import xarray as xr
@@ -129,17 +150,20 @@ def bench_pair(n: int, until: float, args, out: Path) -> dict:
                    cwd=base)
     env_ph = dict(env, OMP_NUM_THREADS=str(args.threads),
                   **dict(kv.split("=", 1) for kv in args.phantom_env))
+    _verbose_steps(ph_dir / "bb93.in")
     ph = _timed([args.phantom, "bb93.in"], ph_dir, env_ph, ph_dir / "phantom.out")
     ph["steps"] = _phantom_steps(ph_dir / "phantom.out")
+    ph["updates"] = _phantom_updates(ph_dir / "phantom.out")
     ph["rho_max"] = _phantom_rho_max(ph_dir, "bb93", every)
     env_sg = dict(env, NUMBA_NUM_THREADS=str(args.threads))
     sg_sets = [a for kv in SPHGRID_SETTINGS for a in ("--set", kv)]
     row = {"n": n, "until": until, "threads": args.threads, "phantom": ph, "sphgrid": {}}
     for label, command in args.sphgrid:
         run = sg_dir / label
+        extra = [a for kv in args.sphgrid_set.get(label, []) for a in ("--set", kv)]
         cmd = shlex.split(command) + ["run", "bb93", "--solver", "sph", "--set",
-                                      f"sph.n_particles={n}", *sg_sets, "--until", str(until),
-                                      "--out", str(run), "--force", "--quiet"]
+                                      f"sph.n_particles={n}", *sg_sets, *extra, "--until",
+                                      str(until), "--out", str(run), "--force", "--quiet"]
         # commands run in the output folder, so that no source tree in the current
         # directory shadows the one the command names
         sg = _timed(cmd, base, env_sg, base / f"sphgrid-{label}.out")
@@ -156,21 +180,22 @@ def _fmt(x, spec=".3g"):
 
 def markdown(rows: list[dict]) -> str:
     """The side-by-side table."""
-    lines = ["| N, end | code | wall [s] | CPU [s] | steps | rho_max 1.0 / 1.1 / 1.2 t_ff "
-             "[g/cm^3] | load before / after |", "|---|---|---|---|---|---|---|"]
+    lines = ["| N, end | code | wall [s] | CPU [s] | steps | updates | wall per update [us] "
+             "| rho_max 1.0 / 1.1 / 1.2 t_ff [g/cm^3] | load before / after |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         runs = [("Phantom", r["phantom"])] + [(f"sphgrid {k}", v)
                                                for k, v in r["sphgrid"].items()]
         for code, c in runs:
             rho = " / ".join(_fmt(c["rho_max"].get(f"{t:.1f}")) for t in CHECK_TIMES)
             steps = str(c.get("steps"))
-            if "updates" in c:
-                steps += f" ({_fmt(c.get('updates'))} updates)"
+            updates = c.get("updates")
+            per = 1e6 * c["wall_s"] / updates if updates else None
             ratio = (f" ({c['wall_ratio']:.2f}x / {c['cpu_ratio']:.2f}x)"
                      if "wall_ratio" in c else "")
             lines.append(f"| {r['n']:g}, {r['until']} | {code}{ratio} | {c['wall_s']:.1f} | "
-                         f"{c['cpu_s']:.1f} | {steps} | {rho} | {c['load_before']} / "
-                         f"{c['load_after']} |")
+                         f"{c['cpu_s']:.1f} | {steps} | {_fmt(updates)} | {_fmt(per)} | "
+                         f"{rho} | {c['load_before']} / {c['load_after']} |")
     return "\n".join(lines)
 
 
@@ -187,8 +212,17 @@ def main(argv=None) -> int:
     p.add_argument("--sphgrid-cmd", dest="sphgrid", action="append", default=[],
                    metavar="LABEL=CMD", help="a labelled sphgrid command (repeatable; "
                    "default: one run of `sphgrid`, label 'sphgrid')")
+    p.add_argument("--sphgrid-set", action="append", default=[], metavar="LABEL:KEY=VALUE",
+                   help="one more case setting for the run labelled LABEL (repeatable)")
     p.add_argument("--export-cmd", default="sphgrid")
     args = p.parse_args(argv)
+    sets: dict[str, list[str]] = {}
+    for item in args.sphgrid_set:
+        label, _, kv = item.partition(":")
+        if "=" not in kv:
+            p.error(f"--sphgrid-set {item!r}: expected LABEL:KEY=VALUE")
+        sets.setdefault(label, []).append(kv)
+    args.sphgrid_set = sets
     args.sphgrid = [tuple(c.split("=", 1)) if "=" in c.split()[0] else ("sphgrid", c)
                     for c in args.sphgrid] or [("sphgrid", "sphgrid")]
     args.out.mkdir(parents=True, exist_ok=True)
