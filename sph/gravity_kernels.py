@@ -4,14 +4,15 @@ Conventions as in ``sph.softening``: a source of mass m adds ``-G m F r_vec``
 to the acceleration and ``-G m phi`` to the potential of a target, with
 ``r_vec = x_target - x_source``.
 
-The far field of the tree walk (multipoles and unsoftened pairs) is summed in
+Every sum of the tree walk (multipoles, unsoftened and softened pairs) is in
 single precision: a group's sources are shifted to its centre and scaled by
-its cube side and the root mass, so every value is of order one and far from
-the float32 range limits; LLVM then evaluates ``1/sqrt`` with the packed
-reciprocal square root estimate and one Newton step and eight lanes per
-vector, twice the double-precision rate.  The relative error per term is
-~1e-7, far below the multipole truncation error (~1e-4).  Softened pairs
-(the close range) stay in double precision.
+its cube side (lengths, softening lengths) and the root mass, so every value is
+of order one and far from the float32 range limits; LLVM then evaluates
+``1/sqrt`` with the packed reciprocal square root estimate and one Newton step
+and eight lanes per vector, twice the double-precision rate.  The relative
+error per term is ~1e-7 (~3e-7 for the kernel polynomials near q = 1, where
+their terms cancel), far below the multipole truncation error (~1e-4); the sums
+per target are converted to double before they are scaled back and added.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .softening import (
     FORM_KERNEL_H,
     FORM_PLUMMER,
     KERNEL_SUPPORT,
-    kernel_force_potential_select,
+    kernel_force_potential_select32,
     pair_force,
     pair_potential,
 )
@@ -189,58 +190,63 @@ def _sum_multipoles(xi, yi, zi, soft2, cx, cy, cz, m, qxx, qyy, qzz, qxy, qxz, q
 
 
 @njit(cache=True, inline="always")
-def _sum_direct(xi, yi, zi, hi_, form, eps_fixed, x, y, z, m, hj, inv_hj):
-    """Softened pair sums (grad phi, phi) over sources in contiguous 1-D arrays.
+def _sum_softened(xi, yi, zi, hi_, form, eps, x, y, z, m, hj, inv_hj):
+    """Softened pair sums (grad phi, phi) over sources in contiguous float32 rows.
 
-    One branch-free loop per form so that the loops vectorise.  ``r^2`` is
-    floored at ``(1e-8 eps)^2``: the target's own entry (``r = 0``) then adds
-    no force and the potential ``phi(0)`` to within 1e-16, which the caller
-    subtracts.
+    Every argument is float32 in the group's scaled units (module docstring):
+    ``hi_``, ``hj`` and the fixed softening length ``eps`` in units of the group's
+    cube side, ``inv_hj = 1 / hj``.  One branch-free loop per form so that the loops
+    vectorise.  ``r^2`` is floored at ``(1e-8 eps)^2``: the target's own entry
+    (``r = 0``) then adds no force and the potential ``phi(0)`` to within 1e-7,
+    which the caller subtracts.
     """
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
+    zero = np.float32(0.0)
+    half = np.float32(0.5)
+    tiny = np.float32(1e-8)
+    ax = zero
+    ay = zero
+    az = zero
+    phi = zero
     n = x.shape[0]
     if form == FORM_KERNEL_H:
-        inv_hi = 1.0 / hi_
-        floor2 = (1e-8 * hi_) ** 2
+        inv_hi = np.float32(1.0) / hi_
+        floor2 = (tiny * hi_) * (tiny * hi_)
         for c in range(n):
             rx = xi - x[c]
             ry = yi - y[c]
             rz = zi - z[c]
             r2 = max(rx * rx + ry * ry + rz * rz, floor2)
-            inv_r = r2 ** -0.5
+            inv_r = r2 ** np.float32(-0.5)
             r = r2 * inv_r
-            fi, pi = kernel_force_potential_select(r, inv_r, hi_, inv_hi)
-            fj, pj = kernel_force_potential_select(r, inv_r, hj[c], inv_hj[c])
-            f = 0.5 * m[c] * (fi + fj)
+            fi, pi = kernel_force_potential_select32(r, inv_r, hi_, inv_hi)
+            fj, pj = kernel_force_potential_select32(r, inv_r, hj[c], inv_hj[c])
+            f = half * m[c] * (fi + fj)
             ax -= f * rx
             ay -= f * ry
             az -= f * rz
-            phi += 0.5 * m[c] * (pi + pj)
+            phi += half * m[c] * (pi + pj)
     elif form == FORM_KERNEL_FIXED:
-        inv_e = 1.0 / eps_fixed
-        floor2 = (1e-8 * eps_fixed) ** 2
+        inv_e = np.float32(1.0) / eps
+        floor2 = (tiny * eps) * (tiny * eps)
         for c in range(n):
             rx = xi - x[c]
             ry = yi - y[c]
             rz = zi - z[c]
             r2 = max(rx * rx + ry * ry + rz * rz, floor2)
-            inv_r = r2 ** -0.5
-            f, p = kernel_force_potential_select(r2 * inv_r, inv_r, eps_fixed, inv_e)
+            inv_r = r2 ** np.float32(-0.5)
+            f, p = kernel_force_potential_select32(r2 * inv_r, inv_r, eps, inv_e)
             f *= m[c]
             ax -= f * rx
             ay -= f * ry
             az -= f * rz
             phi += m[c] * p
     else:
-        e2 = eps_fixed * eps_fixed
+        e2 = eps * eps
         for c in range(n):
             rx = xi - x[c]
             ry = yi - y[c]
             rz = zi - z[c]
-            inv_s = (rx * rx + ry * ry + rz * rz + e2) ** -0.5
+            inv_s = (rx * rx + ry * ry + rz * rz + e2) ** np.float32(-0.5)
             p = m[c] * inv_s
             f = p * inv_s * inv_s
             ax -= f * rx
@@ -272,15 +278,20 @@ def _gather_leaf_particles(leaves, n_leaves, start, count, src_pos, src_mass, sr
 
 
 @njit(cache=True)
-def _scaled_rows(rows, cx, cy, cz, inv_l, inv_m):
-    """Rows x, y, z, m of ``rows`` (>= 4, n) shifted by ``c``, scaled, as float32 (4, n)."""
+def _scaled_rows(rows, cx, cy, cz, inv_l, inv_m, n_rows=4):
+    """The first ``n_rows`` (4 or 6) rows x, y, z, m[, h, 1/h] of ``rows`` (>= n_rows, n)
+    shifted by ``c`` and scaled (lengths by ``inv_l``, masses by ``inv_m``), as float32."""
     n = rows.shape[1]
-    out = np.empty((4, n), dtype=np.float32)
+    out = np.empty((n_rows, n), dtype=np.float32)
     for c in range(n):
         out[0, c] = (rows[0, c] - cx) * inv_l
         out[1, c] = (rows[1, c] - cy) * inv_l
         out[2, c] = (rows[2, c] - cz) * inv_l
         out[3, c] = rows[3, c] * inv_m
+    if n_rows == 6:
+        for c in range(n):
+            out[4, c] = rows[4, c] * inv_l
+            out[5, c] = rows[5, c] / inv_l
     return out
 
 
@@ -310,22 +321,24 @@ CHUNK = 8
 
 
 @njit(cache=True)
-def _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed):
+def _split_for_chunk(targets, c0, c1, pos, h, sb, ss, form, eps_fixed):
     """Split the group's softened candidates ``sb`` (6, n) for targets ``c0:c1``.
 
     A candidate j goes to the Newtonian rows when its distance to the chunk's
     bounding box is at least ``2 max(h_max,chunk, h_j)`` (eps = h) or
     ``2 eps_fixed``: then every pair with a chunk member is unsoftened.  For
-    Plummer softening nothing is Newtonian.
+    Plummer softening nothing is Newtonian.  The test uses ``sb`` (float64, the
+    particles' units); the rows returned are copied from ``ss``, the same
+    candidates scaled to float32 (:func:`_scaled_rows`).
 
     Returns
     -------
-    soft : (6, n_s), newtonian : (4, n_n)
+    soft : (6, n_s), newtonian : (4, n_n) float32
         Rows x, y, z, m, h, 1/h and x, y, z, m.
     """
     n = sb.shape[1]
     if form == FORM_PLUMMER:
-        return sb, np.empty((4, 0))
+        return ss, np.empty((4, 0), dtype=np.float32)
     lo = np.empty(3)
     hi = np.empty(3)
     hc = 0.0
@@ -345,18 +358,18 @@ def _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed):
         eps = eps_fixed if form == FORM_KERNEL_FIXED else max(hc, sb[4, c])
         newt[c] = d2 >= (KERNEL_SUPPORT * eps) ** 2
         n_newt += newt[c]
-    soft = np.empty((6, n - n_newt))
-    newtonian = np.empty((4, n_newt))
+    soft = np.empty((6, n - n_newt), dtype=np.float32)
+    newtonian = np.empty((4, n_newt), dtype=np.float32)
     ws = 0
     wn = 0
     for c in range(n):
         if newt[c]:
             for r in range(4):
-                newtonian[r, wn] = sb[r, c]
+                newtonian[r, wn] = ss[r, c]
             wn += 1
         else:
             for r in range(6):
-                soft[r, ws] = sb[r, c]
+                soft[r, ws] = ss[r, c]
             ws += 1
     return soft, newtonian
 
@@ -438,6 +451,7 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
         inv_l = 1.0 / scale if scale > 0.0 else 1.0
         far_unit = m_unit * inv_l * inv_l  # of grad phi; of phi: m_unit inv_l
         soft2_s = np.float32(soft2 * inv_l * inv_l)
+        eps_s = np.float32(eps_fixed * inv_l)
         # copy the sources into contiguous rows so the target loops vectorise
         mb = np.empty((10, nm), dtype=np.float32)
         for c in range(nm):
@@ -449,14 +463,14 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
             for q in range(6):
                 mb[4 + q, c] = quad[k, q] * (inv_m * inv_l * inv_l)
         sb = _gather_leaf_particles(slist, ns, start, count, src_pos, src_mass, src_h)
+        ss = _scaled_rows(sb, gcx, gcy, gcz, inv_l, inv_m, 6)
         nb = _scaled_rows(_gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass,
                                                  src_h), gcx, gcy, gcz, inv_l, inv_m)
         # the group's softened candidates are split again for chunks of targets:
         # particles outside every chunk member's softening region go Newtonian
         for c0 in range(a0, a1, CHUNK):
             c1 = min(c0 + CHUNK, a1)
-            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, sb, form, eps_fixed)
-            cn = _scaled_rows(cn, gcx, gcy, gcz, inv_l, inv_m)
+            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, sb, ss, form, eps_fixed)
             for t in range(c0, c1):
                 i = targets[t]
                 xi = pos[i, 0]
@@ -479,12 +493,13 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
                 fy += by
                 fz += bz
                 fphi += bphi
-                ax, ay, az, phi = _sum_direct(xi, yi, zi, hi_, form, eps_fixed, cs[0], cs[1],
-                                              cs[2], cs[3], cs[4], cs[5])
-                ax += far_unit * np.float64(fx)
-                ay += far_unit * np.float64(fy)
-                az += far_unit * np.float64(fz)
-                phi += m_unit * inv_l * np.float64(fphi)
+                bx, by, bz, bphi = _sum_softened(xs, ys, zs, np.float32(hi_ * inv_l), form,
+                                                 eps_s, cs[0], cs[1], cs[2], cs[3], cs[4],
+                                                 cs[5])
+                ax = far_unit * (np.float64(fx) + np.float64(bx))
+                ay = far_unit * (np.float64(fy) + np.float64(by))
+                az = far_unit * (np.float64(fz) + np.float64(bz))
+                phi = m_unit * inv_l * (np.float64(fphi) + np.float64(bphi))
                 phi -= mass[i] * pair_potential(0.0, hi_, hi_, form, eps_fixed)
                 acc[i, 0] = G * ax
                 acc[i, 1] = G * ay

@@ -27,6 +27,7 @@ The form codes select how a pair is softened in ``sph.gravity``:
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 FORM_KERNEL_H = 0
@@ -230,6 +231,37 @@ def pair_force_potential(r, h_i, h_j, form, eps_fixed):
     return inv_s * inv_s * inv_s, inv_s
 
 
+#: Constants of :func:`kernel_force_potential_select`: the polynomial coefficients of the
+#: force piece g(q) = a0 + a1 q + a2 q^2 + a3 q^3 + am / q^3 and the potential piece
+#: f(q) = b0 + b2 q^2 + b3 q^3 + b4 q^4 + b5 q^5 + am / q, inner (q < 1) then outer
+#: (1 <= q < 2), followed by 1 and 2 (the support in units of eps).
+SELECT_COEFFS = (4.0 / 3.0, 0.0, -1.2, 0.5, 0.0, 1.4, -2.0 / 3.0, 0.0, 0.3, -0.1,
+                 8.0 / 3.0, -3.0, 1.2, -1.0 / 6.0, -1.0 / 15.0, 1.6, -4.0 / 3.0, 1.0, -0.3,
+                 1.0 / 30.0, 1.0, KERNEL_SUPPORT)
+#: The same in single precision, for sums in float32 (:func:`kernel_force_potential_select32`).
+SELECT_COEFFS_F32 = tuple(np.float32(c) for c in SELECT_COEFFS)
+
+
+@njit(cache=True, inline="always")
+def _select(r, inv_r, eps, inv_eps, k):
+    """Branch-free kernel force and potential with the constants ``k`` (SELECT_COEFFS
+    order); the arithmetic keeps the precision of ``k`` and the arguments."""
+    one = k[20]
+    q = min(r * inv_eps, k[21])
+    inner = q < one
+    inv_q = min(eps * inv_r, one)  # only used by the outer piece, where q >= 1
+    a0, a1, a2, a3, am = (k[0], k[1], k[2], k[3], k[4]) if inner else (k[10], k[11], k[12],
+                                                                       k[13], k[14])
+    b0, b2, b3, b4, b5 = (k[5], k[6], k[7], k[8], k[9]) if inner else (k[15], k[16], k[17],
+                                                                       k[18], k[19])
+    g = a0 + q * (a1 + q * (a2 + q * a3)) + am * inv_q * inv_q * inv_q
+    f = b0 + q * q * (b2 + q * (b3 + q * (b4 + q * b5))) + am * inv_q
+    newtonian = r * inv_eps >= k[21]
+    force = inv_r * inv_r * inv_r if newtonian else g * inv_eps * inv_eps * inv_eps
+    pot = inv_r if newtonian else f * inv_eps
+    return force, pot
+
+
 @njit(cache=True, inline="always")
 def kernel_force_potential_select(r, inv_r, eps, inv_eps):
     """Branch-free ``(kernel_force, kernel_potential)`` for vectorised loops.
@@ -239,24 +271,11 @@ def kernel_force_potential_select(r, inv_r, eps, inv_eps):
     value is selected.  Without branches LLVM can turn the pair loop into SIMD
     code.  Needs ``r > 0``, ``inv_r = 1/r``, ``inv_eps = 1/eps``.
     """
-    q = min(r * inv_eps, 2.0)
-    inner = q < 1.0
-    inv_q = min(eps * inv_r, 1.0)  # only used by the outer piece, where q >= 1
-    # force g(q) = a0 + a1 q + a2 q^2 + a3 q^3 + am3 / q^3
-    a0 = 4.0 / 3.0 if inner else 8.0 / 3.0
-    a1 = 0.0 if inner else -3.0
-    a2 = -1.2 if inner else 1.2
-    a3 = 0.5 if inner else -1.0 / 6.0
-    am = 0.0 if inner else -1.0 / 15.0
-    # potential f(q) = b0 + b2 q^2 + b3 q^3 + b4 q^4 + b5 q^5 + am / q
-    b0 = 1.4 if inner else 1.6
-    b2 = -2.0 / 3.0 if inner else -4.0 / 3.0
-    b3 = 0.0 if inner else 1.0
-    b4 = 0.3 if inner else -0.3
-    b5 = -0.1 if inner else 1.0 / 30.0
-    g = a0 + q * (a1 + q * (a2 + q * a3)) + am * inv_q * inv_q * inv_q
-    f = b0 + q * q * (b2 + q * (b3 + q * (b4 + q * b5))) + am * inv_q
-    newtonian = r * inv_eps >= 2.0
-    force = inv_r * inv_r * inv_r if newtonian else g * inv_eps * inv_eps * inv_eps
-    pot = inv_r if newtonian else f * inv_eps
-    return force, pot
+    return _select(r, inv_r, eps, inv_eps, SELECT_COEFFS)
+
+
+@njit(cache=True, inline="always")
+def kernel_force_potential_select32(r, inv_r, eps, inv_eps):
+    """:func:`kernel_force_potential_select` in single precision: the arguments must be
+    float32 (in units where they are of order one), and so are the results."""
+    return _select(r, inv_r, eps, inv_eps, SELECT_COEFFS_F32)

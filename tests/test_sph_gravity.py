@@ -131,6 +131,40 @@ def test_tree_force_is_unit_free(form):
     np.testing.assert_allclose(pot_c / (scale * length), pot, rtol=1e-6)
 
 
+@pytest.mark.parametrize("form", [FORM_KERNEL_H, FORM_KERNEL_FIXED, FORM_PLUMMER])
+def test_opened_tree_is_the_pair_sum_in_single_precision(form):
+    """With every node opened (theta = 1e-3) the walk is the pair sum itself, summed in
+    float32 (softened and unsoftened pairs): it must equal the double-precision direct
+    sum to float32 round-off.  Bound per target: 8 u per term (the kernel polynomials'
+    cancellation near q = 1, measured 3e-7) plus a 10-sigma random-walk summation error
+    10 sqrt(n) u, times sum_j |term_j| (u = 2^-24)."""
+    n = 1500
+    pos = r2_sphere(n, 21)
+    mass = np.full(n, 1.0 / n)
+    h = _h_from_neighbours(pos)
+    eps = float(np.percentile(h, 10))
+    acc, pot = tree_gravity(build_tree(pos, mass, h), pos, mass, h, G=1.0, theta=1e-3,
+                            form=form, eps_fixed=eps)
+    acc_d, pot_d = direct_gravity(pos, mass, h, G=1.0, form=form, eps_fixed=eps)
+    r = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
+    np.fill_diagonal(r, np.inf)
+    if form == FORM_PLUMMER:
+        with np.errstate(invalid="ignore"):
+            f_abs = np.nan_to_num(r / (r**2 + eps**2) ** 1.5)  # 0 for the target itself
+        p_abs = 1.0 / np.sqrt(r**2 + eps**2)
+    else:  # the kernel forms are bounded by their Newtonian values beyond 2 eps and by
+        # the central values 4 / (3 eps^3) r and 7 / (5 eps) inside; a cap that holds both
+        e = np.maximum(h[:, None], h[None, :]) if form == FORM_KERNEL_H else eps
+        f_abs = np.minimum(1.0 / r**2, 4.0 / 3.0 * r / e**3)
+        p_abs = np.minimum(1.0 / r, 1.4 / e)
+    u = 2.0**-24
+    k = 8.0 * u + 10.0 * np.sqrt(n) * u
+    bound_f = k * (f_abs * mass[None, :]).sum(axis=1)
+    bound_p = k * (p_abs * mass[None, :]).sum(axis=1) + k * 1.4 / np.min(h) * mass.max()
+    assert np.all(np.linalg.norm(acc - acc_d, axis=1) <= bound_f)
+    assert np.all(np.abs(pot - pot_d) <= bound_p)
+
+
 def test_direct_sum_conserves_momentum_and_is_newtonian_far_away():
     rng = np.random.default_rng(9)
     pos = rng.normal(size=(300, 3))
