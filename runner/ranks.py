@@ -53,8 +53,10 @@ class abort_on_error:
         import traceback
 
         rank = rank_and_size()[0]
-        print(f"sphgrid: rank {rank}: unhandled {exc_type.__name__}; aborting every rank",
-              file=sys.stderr)
+        # the message goes first, in one line: mpiexec may drop what is still in a rank's
+        # pipe when the abort kills it, and the traceback is long
+        print(f"sphgrid: rank {rank}: unhandled {exc_type.__name__}: {exc}; aborting every rank",
+              file=sys.stderr, flush=True)
         traceback.print_exception(exc_type, exc, tb, file=sys.stderr)
         sys.stderr.flush()
         from mpi4py import MPI

@@ -84,8 +84,10 @@ def test_exception_on_rank_one_aborts_both_ranks(tmp_path):
     ended = time.time()
     assert (marks / "raised").exists(), out[-2000:] + err[-3000:]
     assert proc.returncode != 0, out[-2000:] + err[-3000:]
-    assert "rank 1: unhandled RuntimeError; aborting every rank" in err, err[-3000:]
-    assert "injected on rank 1 only" in err
+    # the one-line message (with the exception's text) comes before the traceback, which
+    # mpiexec may cut when the abort kills the rank
+    assert "rank 1: unhandled RuntimeError: injected on rank 1 only; aborting every rank" \
+        in err, err[-3000:]
     delay = ended - float((marks / "raised").read_text())
     assert delay <= ABORT_S, delay
     pids = [int((marks / f"rank{r}.pid").read_text()) for r in (0, 1)]
