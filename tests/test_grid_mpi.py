@@ -26,6 +26,7 @@ which is a set-up fault: ``make setup``).
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -147,7 +148,8 @@ def test_box_exchange_moves_the_held_values_exactly():
     res = subprocess.run([_mpiexec(), "-n", "2", sys.executable, str(script)],
                          capture_output=True, text=True, timeout=300, env=_env())
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    assert sorted(res.stdout.split("\n")[:2]) == ["ok 0", "ok 1"], res.stdout
+    # each rank reports; mpiexec may interleave the two ranks' lines ("ok 0ok 1")
+    assert sorted(re.findall(r"ok (\d+)", res.stdout)) == ["0", "1"], res.stdout
 
 
 def test_extrapolated_guesses_on_two_ranks_checkpoint_and_resume(tmp_path):
