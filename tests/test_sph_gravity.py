@@ -152,9 +152,10 @@ def test_opened_tree_is_the_pair_sum_in_single_precision(form):
         with np.errstate(invalid="ignore"):
             f_abs = np.nan_to_num(r / (r**2 + eps**2) ** 1.5)  # 0 for the target itself
         p_abs = 1.0 / np.sqrt(r**2 + eps**2)
-    else:  # the kernel forms are bounded by their Newtonian values beyond 2 eps and by
-        # the central values 4 / (3 eps^3) r and 7 / (5 eps) inside; a cap that holds both
-        e = np.maximum(h[:, None], h[None, :]) if form == FORM_KERNEL_H else eps
+    else:  # each kernel half is bounded by its Newtonian value and by the central values
+        # 4 / (3 eps^3) r and 7 / (5 eps); with eps = min(h_i, h_j) that holds for both
+        # halves of the eps = h pair
+        e = np.minimum(h[:, None], h[None, :]) if form == FORM_KERNEL_H else eps
         f_abs = np.minimum(1.0 / r**2, 4.0 / 3.0 * r / e**3)
         p_abs = np.minimum(1.0 / r, 1.4 / e)
     u = 2.0**-24
