@@ -384,7 +384,7 @@ class RunWriter:
         values = np.array([[r.get(k, np.nan) for k in keys] for r in self.rows],
                           dtype=np.float64).reshape(len(self.rows), len(keys))
         ids, m, x, v = _sink_arrays(self.sink_rows)
-        return {"keys": np.array(keys, dtype=object).astype("S"), "values": values,
+        return {"keys": np.array(keys, dtype="S"), "values": values,
                 "sink_ids": ids, "sink_m": m, "sink_x": x, "sink_v": v}
 
     def dataset(self):
@@ -482,7 +482,7 @@ def _with_sink_records(ds, records):
     ids, m, x, v = _sink_arrays(records)
     if ids.size == 0:
         return ds
-    ds = ds.assign_coords(sink=("sink", ids.astype(np.int64)), xyz=("xyz", ["x", "y", "z"]))
+    ds = ds.assign_coords(sink=("sink", ids), xyz=("xyz", ["x", "y", "z"]))
     ds["sink_m"] = (("time", "sink"), m)
     ds["sink_x"] = (("time", "sink", "xyz"), x)
     ds["sink_v"] = (("time", "sink", "xyz"), v)
