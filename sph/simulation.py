@@ -30,7 +30,6 @@ from typing import Any
 import numba
 import numpy as np
 from numba import njit, prange
-from scipy.spatial import cKDTree
 
 from cases.derived import cloud_mass, critical_density
 from cases.eos import eos_params
@@ -105,8 +104,11 @@ def _csr_from_lists(lists, idx, n):
 def kdtree_gather(pos, radius, active):
     """CSR of every j with r_ij < radius[i] for i in ``active`` (scipy k-d tree).
 
-    An independent reference for the octree search (used by the tests).
+    An independent reference for the octree search (used by the tests); scipy.spatial is
+    imported here, not with the solver, since importing it costs ~0.5 s of every run.
     """
+    from scipy.spatial import cKDTree
+
     kd = cKDTree(pos)
     lists = kd.query_ball_point(pos[active], radius[active])
     return _csr_from_lists(list(lists), active, pos.shape[0])
