@@ -257,41 +257,31 @@ def _sum_softened(xi, yi, zi, hi_, form, eps, x, y, z, m, hj, inv_hj):
 
 
 @njit(cache=True)
-def _gather_leaf_particles(leaves, n_leaves, start, count, src_pos, src_mass, src_h):
-    """Rows x, y, z, m, h, 1/h of the particles of ``leaves[:n_leaves]``, (6, n)."""
+def _gather_scaled(leaves, n_leaves, start, count, src_pos, src_mass, src_h, cx, cy, cz, inv_l,
+                   inv_m, n_rows):
+    """Rows of the particles of ``leaves[:n_leaves]`` shifted and scaled to float32.
+
+    Rows x, y, z, m (``n_rows = 4``) and h, 1/h (``n_rows = 6``): positions relative to
+    ``c`` and lengths times ``inv_l``, masses times ``inv_m`` (the group's units of the
+    module docstring), shape (n_rows, n).  One pass from the tree's float64 arrays.
+    """
     n = 0
     for c in range(n_leaves):
         n += count[leaves[c]]
-    out = np.empty((6, n))
+    out = np.empty((n_rows, n), dtype=np.float32)
     w = 0
     for c in range(n_leaves):
         k = leaves[c]
         for jj in range(start[k], start[k] + count[k]):
-            out[0, w] = src_pos[jj, 0]
-            out[1, w] = src_pos[jj, 1]
-            out[2, w] = src_pos[jj, 2]
-            out[3, w] = src_mass[jj]
-            out[4, w] = src_h[jj]
-            out[5, w] = 1.0 / src_h[jj] if src_h[jj] > 0.0 else 0.0
+            out[0, w] = (src_pos[jj, 0] - cx) * inv_l
+            out[1, w] = (src_pos[jj, 1] - cy) * inv_l
+            out[2, w] = (src_pos[jj, 2] - cz) * inv_l
+            out[3, w] = src_mass[jj] * inv_m
+            if n_rows == 6:
+                hj = src_h[jj] * inv_l
+                out[4, w] = hj
+                out[5, w] = 1.0 / hj if hj > 0.0 else 0.0
             w += 1
-    return out
-
-
-@njit(cache=True)
-def _scaled_rows(rows, cx, cy, cz, inv_l, inv_m, n_rows=4):
-    """The first ``n_rows`` (4 or 6) rows x, y, z, m[, h, 1/h] of ``rows`` (>= n_rows, n)
-    shifted by ``c`` and scaled (lengths by ``inv_l``, masses by ``inv_m``), as float32."""
-    n = rows.shape[1]
-    out = np.empty((n_rows, n), dtype=np.float32)
-    for c in range(n):
-        out[0, c] = (rows[0, c] - cx) * inv_l
-        out[1, c] = (rows[1, c] - cy) * inv_l
-        out[2, c] = (rows[2, c] - cz) * inv_l
-        out[3, c] = rows[3, c] * inv_m
-    if n_rows == 6:
-        for c in range(n):
-            out[4, c] = rows[4, c] * inv_l
-            out[5, c] = rows[5, c] / inv_l
     return out
 
 
@@ -321,42 +311,51 @@ CHUNK = 8
 
 
 @njit(cache=True)
-def _split_for_chunk(targets, c0, c1, pos, h, sb, ss, form, eps_fixed):
-    """Split the group's softened candidates ``sb`` (6, n) for targets ``c0:c1``.
+def _split_for_chunk(targets, c0, c1, pos, h, ss, form, eps_s, cx, cy, cz, inv_l):
+    """Split the group's softened candidates ``ss`` (6, n) for targets ``c0:c1``.
 
-    A candidate j goes to the Newtonian rows when its distance to the chunk's
-    bounding box is at least ``2 max(h_max,chunk, h_j)`` (eps = h) or
-    ``2 eps_fixed``: then every pair with a chunk member is unsoftened.  For
-    Plummer softening nothing is Newtonian.  The test uses ``sb`` (float64, the
-    particles' units); the rows returned are copied from ``ss``, the same
-    candidates scaled to float32 (:func:`_scaled_rows`).
+    ``ss`` holds rows x, y, z, m, h, 1/h in the group's float32 units
+    (:func:`_gather_scaled`), ``eps_s`` the fixed softening length in them.  A
+    candidate j goes to the Newtonian rows when its distance to the chunk's bounding
+    box is at least ``2 max(h_max,chunk, h_j)`` (eps = h) or ``2 eps_fixed``: then
+    every pair with a chunk member is unsoftened.  The test is made in the same
+    float32 coordinates as the sums, so a pair is misfiled only within float32
+    rounding of the kernel's edge, where the kernel force equals the Newtonian one to
+    far below that rounding.  For Plummer softening nothing is Newtonian.
 
     Returns
     -------
     soft : (6, n_s), newtonian : (4, n_n) float32
         Rows x, y, z, m, h, 1/h and x, y, z, m.
     """
-    n = sb.shape[1]
+    n = ss.shape[1]
     if form == FORM_PLUMMER:
         return ss, np.empty((4, 0), dtype=np.float32)
-    lo = np.empty(3)
-    hi = np.empty(3)
-    hc = 0.0
-    for a in range(3):
-        lo[a] = pos[targets[c0], a]
-        hi[a] = lo[a]
+    lx = np.float32(np.inf)
+    ly = lx
+    lz = lx
+    ux = np.float32(-np.inf)
+    uy = ux
+    uz = ux
+    hc = np.float32(0.0)
     for t in range(c0, c1):
         i = targets[t]
-        hc = max(hc, h[i])
-        for a in range(3):
-            lo[a] = min(lo[a], pos[i, a])
-            hi[a] = max(hi[a], pos[i, a])
+        x = np.float32((pos[i, 0] - cx) * inv_l)
+        y = np.float32((pos[i, 1] - cy) * inv_l)
+        z = np.float32((pos[i, 2] - cz) * inv_l)
+        lx, ly, lz = min(lx, x), min(ly, y), min(lz, z)
+        ux, uy, uz = max(ux, x), max(uy, y), max(uz, z)
+        hc = max(hc, np.float32(h[i] * inv_l))
+    zero = np.float32(0.0)
+    support = np.float32(KERNEL_SUPPORT)
     newt = np.empty(n, dtype=np.bool_)
     n_newt = 0
     for c in range(n):
-        d2 = _box_distance2(sb[0, c], sb[1, c], sb[2, c], lo, hi)
-        eps = eps_fixed if form == FORM_KERNEL_FIXED else max(hc, sb[4, c])
-        newt[c] = d2 >= (KERNEL_SUPPORT * eps) ** 2
+        gx = max(lx - ss[0, c], ss[0, c] - ux, zero)
+        gy = max(ly - ss[1, c], ss[1, c] - uy, zero)
+        gz = max(lz - ss[2, c], ss[2, c] - uz, zero)
+        reach = support * (eps_s if form == FORM_KERNEL_FIXED else max(hc, ss[4, c]))
+        newt[c] = gx * gx + gy * gy + gz * gz >= reach * reach
         n_newt += newt[c]
     soft = np.empty((6, n - n_newt), dtype=np.float32)
     newtonian = np.empty((4, n_newt), dtype=np.float32)
@@ -462,15 +461,16 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
             mb[3, c] = node_mass[k] * inv_m
             for q in range(6):
                 mb[4 + q, c] = quad[k, q] * (inv_m * inv_l * inv_l)
-        sb = _gather_leaf_particles(slist, ns, start, count, src_pos, src_mass, src_h)
-        ss = _scaled_rows(sb, gcx, gcy, gcz, inv_l, inv_m, 6)
-        nb = _scaled_rows(_gather_leaf_particles(nlist, nn, start, count, src_pos, src_mass,
-                                                 src_h), gcx, gcy, gcz, inv_l, inv_m)
+        ss = _gather_scaled(slist, ns, start, count, src_pos, src_mass, src_h, gcx, gcy, gcz,
+                            inv_l, inv_m, 6)
+        nb = _gather_scaled(nlist, nn, start, count, src_pos, src_mass, src_h, gcx, gcy, gcz,
+                            inv_l, inv_m, 4)
         # the group's softened candidates are split again for chunks of targets:
         # particles outside every chunk member's softening region go Newtonian
         for c0 in range(a0, a1, CHUNK):
             c1 = min(c0 + CHUNK, a1)
-            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, sb, ss, form, eps_fixed)
+            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, ss, form, eps_s, gcx, gcy,
+                                      gcz, inv_l)
             for t in range(c0, c1):
                 i = targets[t]
                 xi = pos[i, 0]
