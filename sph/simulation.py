@@ -88,32 +88,6 @@ def rows_by_particle(csr, active, n):
     return start, count, nbr
 
 
-def _csr_from_lists(lists, idx, n):
-    """CSR (start, count, nbr) over N rows from per-row index lists of rows ``idx``."""
-    start = np.zeros(n, dtype=np.int64)
-    count = np.zeros(n, dtype=np.int64)
-    sizes = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-    count[idx] = sizes
-    offs = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if sizes.size else sizes
-    start[idx] = offs
-    nbr = (np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-           if sizes.sum() else np.zeros(0, dtype=np.int64))
-    return start, count, nbr
-
-
-def kdtree_gather(pos, radius, active):
-    """CSR of every j with r_ij < radius[i] for i in ``active`` (scipy k-d tree).
-
-    An independent reference for the octree search (used by the tests); scipy.spatial is
-    imported here, not with the solver, since importing it costs ~0.5 s of every run.
-    """
-    from scipy.spatial import cKDTree
-
-    kd = cKDTree(pos)
-    lists = kd.query_ball_point(pos[active], radius[active])
-    return _csr_from_lists(list(lists), active, pos.shape[0])
-
-
 class SphSolver(Solver):
     """Grad-h SPH with tree gravity and block time steps, built from a case spec.
 

@@ -13,10 +13,30 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from cases.ic_particles import lattice
 from sph.density import compute_density, h_factor
-from sph.simulation import kdtree_gather
+
+
+def _csr_from_lists(lists, idx, n):
+    """CSR (start, count, nbr) over N rows from per-row index lists of rows ``idx``."""
+    start = np.zeros(n, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    sizes = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    count[idx] = sizes
+    offs = np.concatenate([[0], np.cumsum(sizes)[:-1]]) if sizes.size else sizes
+    start[idx] = offs
+    nbr = (np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+           if sizes.sum() else np.zeros(0, dtype=np.int64))
+    return start, count, nbr
+
+
+def kdtree_gather(pos, radius, active):
+    """CSR of every j with r_ij < radius[i] for i in ``active`` (scipy k-d tree): the
+    independent reference for the octree search that the solver uses."""
+    lists = cKDTree(pos).query_ball_point(pos[active], radius[active])
+    return _csr_from_lists(list(lists), active, pos.shape[0])
 
 
 def _solve(pos, mass, h0, h_fact, h_min=0.0, active=None):
