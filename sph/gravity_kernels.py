@@ -311,11 +311,13 @@ CHUNK = 8
 
 
 @njit(cache=True)
-def _split_for_chunk(targets, c0, c1, pos, h, ss, form, eps_s, cx, cy, cz, inv_l):
-    """Split the group's softened candidates ``ss`` (6, n) for targets ``c0:c1``.
+def _split_for_chunk(ts, c0, c1, ss, form, eps_s):
+    """Split the group's softened candidates ``ss`` (6, n) for the chunk of targets
+    ``ts[:, c0:c1]``.
 
-    ``ss`` holds rows x, y, z, m, h, 1/h in the group's float32 units
-    (:func:`_gather_scaled`), ``eps_s`` the fixed softening length in them.  A
+    ``ts`` holds the group's targets' rows x, y, z, h and ``ss`` the candidates' rows
+    x, y, z, m, h, 1/h, both in the group's float32 units (:func:`_gather_scaled`),
+    ``eps_s`` the fixed softening length in them.  A
     candidate j goes to the Newtonian rows when its distance to the chunk's bounding
     box is at least ``2 max(h_max,chunk, h_j)`` (eps = h) or ``2 eps_fixed``: then
     every pair with a chunk member is unsoftened.  The test is made in the same
@@ -339,13 +341,9 @@ def _split_for_chunk(targets, c0, c1, pos, h, ss, form, eps_s, cx, cy, cz, inv_l
     uz = ux
     hc = np.float32(0.0)
     for t in range(c0, c1):
-        i = targets[t]
-        x = np.float32((pos[i, 0] - cx) * inv_l)
-        y = np.float32((pos[i, 1] - cy) * inv_l)
-        z = np.float32((pos[i, 2] - cz) * inv_l)
-        lx, ly, lz = min(lx, x), min(ly, y), min(lz, z)
-        ux, uy, uz = max(ux, x), max(uy, y), max(uz, z)
-        hc = max(hc, np.float32(h[i] * inv_l))
+        lx, ly, lz = min(lx, ts[0, t]), min(ly, ts[1, t]), min(lz, ts[2, t])
+        ux, uy, uz = max(ux, ts[0, t]), max(uy, ts[1, t]), max(uz, ts[2, t])
+        hc = max(hc, ts[3, t])
     zero = np.float32(0.0)
     support = np.float32(KERNEL_SUPPORT)
     newt = np.empty(n, dtype=np.bool_)
@@ -465,21 +463,25 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
                             inv_l, inv_m, 6)
         nb = _gather_scaled(nlist, nn, start, count, src_pos, src_mass, src_h, gcx, gcy, gcz,
                             inv_l, inv_m, 4)
+        # the targets in the same units: x, y, z, h
+        ts = np.empty((4, a1 - a0), dtype=np.float32)
+        for t in range(a0, a1):
+            i = targets[t]
+            ts[0, t - a0] = (pos[i, 0] - gcx) * inv_l
+            ts[1, t - a0] = (pos[i, 1] - gcy) * inv_l
+            ts[2, t - a0] = (pos[i, 2] - gcz) * inv_l
+            ts[3, t - a0] = h[i] * inv_l
         # the group's softened candidates are split again for chunks of targets:
         # particles outside every chunk member's softening region go Newtonian
-        for c0 in range(a0, a1, CHUNK):
-            c1 = min(c0 + CHUNK, a1)
-            cs, cn = _split_for_chunk(targets, c0, c1, pos, h, ss, form, eps_s, gcx, gcy,
-                                      gcz, inv_l)
+        for c0 in range(0, a1 - a0, CHUNK):
+            c1 = min(c0 + CHUNK, a1 - a0)
+            cs, cn = _split_for_chunk(ts, c0, c1, ss, form, eps_s)
             for t in range(c0, c1):
-                i = targets[t]
-                xi = pos[i, 0]
-                yi = pos[i, 1]
-                zi = pos[i, 2]
+                i = targets[a0 + t]
                 hi_ = h[i]
-                xs = np.float32((xi - gcx) * inv_l)
-                ys = np.float32((yi - gcy) * inv_l)
-                zs = np.float32((zi - gcz) * inv_l)
+                xs = ts[0, t]
+                ys = ts[1, t]
+                zs = ts[2, t]
                 fx, fy, fz, fphi = _sum_multipoles(xs, ys, zs, soft2_s, mb[0], mb[1], mb[2],
                                                    mb[3], mb[4], mb[5], mb[6], mb[7], mb[8],
                                                    mb[9])
@@ -493,7 +495,7 @@ def grouped_tree_walk(groups, group_ptr, targets, pos, mass, h, tree, r_open, la
                 fy += by
                 fz += bz
                 fphi += bphi
-                bx, by, bz, bphi = _sum_softened(xs, ys, zs, np.float32(hi_ * inv_l), form,
+                bx, by, bz, bphi = _sum_softened(xs, ys, zs, ts[3, t], form,
                                                  eps_s, cs[0], cs[1], cs[2], cs[3], cs[4],
                                                  cs[5])
                 ax = far_unit * (np.float64(fx) + np.float64(bx))
