@@ -109,7 +109,8 @@ def hydro_accelerations(pos, vel, table, active, nbrs, visc, acc, dt_courant):
         Particles whose accelerations are computed.
     nbrs : Neighbours
         For every active i, all j with r_ij < 2 max(h_i, h_j) (i itself may appear;
-        pairs outside both supports and pairs at r = 0 add nothing).
+        pairs outside both supports and pairs at r = 0 add nothing, to the
+        accelerations and to the Courant step alike).
     visc : Viscosity
     acc : (N, 3) float64
         Out: accelerations of the active rows (other rows untouched).
@@ -160,7 +161,8 @@ def hydro_accelerations(pos, vel, table, active, nbrs, visc, acc, dt_courant):
             cij = 0.5 * (cs_i + table[j, COL_CS])
             rhoij = 0.5 * (rho_i + table[j, COL_RHO])
             s += 0.5 * (-alpha * cij * mu + beta * mu * mu) / rhoij * (gi + gj)
-            mu_max = max(mu_max, -mu)
+            if r < SUPPORT * max(hi, hj):  # the step sees neighbours only, not the padding
+                mu_max = max(mu_max, -mu)
             ms = table[j, COL_MASS] * s
             ax -= ms * dx
             ay -= ms * dy

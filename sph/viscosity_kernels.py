@@ -45,6 +45,7 @@ from .forces import (
     VISCOUS_SIGNAL_WEIGHT,
     _dw_select,
 )
+from .kernel import SUPPORT
 
 #: Form codes (``sph.viscosity``).
 FORM_STANDARD, FORM_SIGNAL_VELOCITY = 0, 1
@@ -147,7 +148,8 @@ def hydro_accelerations_av(pos, vel, table, active, nbrs, par, acc, dt_courant):
                 vi = alpha_i * cs_i - beta * w
                 vj = table[j, COL_ALPHA] * cs_j - beta * w
                 s += 0.5 * w * (-vi * qi_fac * gi - vj * table[j, COL_INV_OMEGA_RHO] * gj)
-                sig_max = max(sig_max, max(cs_i, cs_j) - beta * w)
+                if r < SUPPORT * max(hi, hj):  # neighbours only, not the padding
+                    sig_max = max(sig_max, max(cs_i, cs_j) - beta * w)
             else:
                 hij = 0.5 * (hi + hj)
                 mu = hij * min(vr, 0.0) / (r2 + MU_EPSILON2 * hij * hij)
@@ -155,7 +157,8 @@ def hydro_accelerations_av(pos, vel, table, active, nbrs, par, acc, dt_courant):
                 rhoij = 0.5 * (rho_i + table[j, COL_RHO])
                 alpha_ij = 0.5 * (alpha_i + table[j, COL_ALPHA])
                 s += 0.5 * (-alpha_ij * cij * mu + beta * mu * mu) / rhoij * (gi + gj)
-                sig_max = max(sig_max, -mu)
+                if r < SUPPORT * max(hi, hj):
+                    sig_max = max(sig_max, -mu)
             ms = table[j, COL_MASS] * s
             ax -= ms * dx
             ay -= ms * dy

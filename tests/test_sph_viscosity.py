@@ -318,3 +318,32 @@ def test_phantom_export_carries_the_switch(tmp_path):
     assert alpha_range(load_case("bb93")) == (1.0, 1.0)
     spec = load_case("bb93", ["sph.av_switch=cullen_dehnen", "sph.av_alpha_max=1.5"])
     assert alpha_range(spec) == (0.0, 1.5)
+
+
+@pytest.mark.parametrize("form", ["standard", "signal_velocity"])
+def test_courant_step_counts_only_pairs_inside_a_kernel(form):
+    """The Courant step's signal speed is a maximum over neighbours, the pairs with
+    r < 2 max(h_i, h_j).  The forces may be handed a longer list (the density search's,
+    with every h enlarged by ``SEARCH_FACTOR``, reused when no h grew); its extra pairs add
+    nothing to the accelerations and must add nothing to the step either.  A converging
+    flow v = -x (code units: approach speeds across 2h comparable to c_s = 0.32) makes the
+    farther pairs approach faster, so a maximum that saw them would be smaller.
+    """
+    from sph.density import SEARCH_FACTOR
+    from sph.tree import build_tree
+
+    s = SphSolver(load_case("bb93", ["sph.n_particles=2000", f"sph.viscosity={form}"]))
+    pos = s.state.pos
+    vel = -pos
+    active = np.arange(s.n, dtype=np.int64)
+    results = []
+    for factor in (1.0, 1.5 * SEARCH_FACTOR):
+        h = factor * s.h
+        nbrs = s._symmetric(build_tree(pos, s.mass, h), active, h)
+        s.av.accelerations(s, pos, vel, active, nbrs)
+        results.append((nbrs[1].sum(), s.acc_hydro.copy(), s.dt_courant.copy()))
+    (n_exact, acc_exact, dt_exact), (n_padded, acc_padded, dt_padded) = results
+    assert n_padded > 2 * n_exact  # the padded list does hold pairs beyond the supports
+    np.testing.assert_allclose(acc_padded, acc_exact, rtol=1e-12,
+                               atol=1e-12 * np.abs(acc_exact).max())
+    np.testing.assert_array_equal(dt_padded, dt_exact)
