@@ -371,7 +371,8 @@ def _check_sinks(spec: CaseSpec) -> None:
     """Sink keys that cannot describe a collapse: creation at or below the initial mean
     density (the whole cloud would qualify) or an accretion radius beyond the cloud."""
     k = spec.sinks
-    rho0 = spec.cloud.mass * M_SUN / (4.0 / 3.0 * math.pi * spec.cloud.radius**3)
+    r = spec.cloud.radius
+    rho0 = spec.cloud.mass * M_SUN / (4.0 / 3.0 * math.pi * r) / r / r  # no overflow of r^3
     if 0.0 < k.rho_create <= rho0:
         raise SpecError(
             f"sinks.rho_create = {k.rho_create:g}: must exceed the initial mean density "

@@ -4,7 +4,7 @@ import contextlib
 import io
 import string
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from cases.spec import CaseSpec, SpecError, all_keys, load_case
@@ -31,6 +31,7 @@ def one_line_error(exc: SpecError) -> bool:
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(keys, toml_scalars), max_size=4))
+@example([("cloud.radius", "5.643803094122362e+102")])  # R^3 overflowed in the sinks check
 def test_set_overrides_fuzz(pairs):
     overrides = [f"{k}={v}" for k, v in pairs]
     try:
