@@ -321,7 +321,7 @@ class RunWriter:
             if int(snap.stem.split("_")[1]) >= snapshots_kept:
                 snap.unlink()
         self._log = open(path / "run.log", "a", buffering=1)
-        self.flush()
+        self.flush(status=False)
         self.set_status("running", t=t_resume)
         return self
 
@@ -408,8 +408,10 @@ class RunWriter:
                 ds.attrs[k] = v
         return ds
 
-    def flush(self) -> None:
-        """Write series.nc atomically."""
+    def flush(self, status: bool = True) -> None:
+        """Write series.nc atomically; with ``status``, status.json then says "running"
+        at the time of the last row (so that it follows a long run, not only its start
+        and end)."""
         ds = self.dataset()
         tmp = self.path / ".series.nc.tmp"
         ensure_space(self.path, 2 * ds.nbytes + 16 * 1024, "series.nc")
@@ -422,13 +424,15 @@ class RunWriter:
         except (OSError, RuntimeError) as exc:
             tmp.unlink(missing_ok=True)
             raise storage_error(self.path / "series.nc", exc) from None
+        if status and self.rows:
+            self.set_status("running", self.rows[-1]["t"])
 
     def close(self, state: str = "complete", message: str = "",
               extra: dict[str, Any] | None = None) -> None:
         """Final status (with ``extra`` numbers such as cpu_s, peak_rss_mb) and close the log."""
         t = self.rows[-1]["t"] if self.rows else 0.0
         if self.rows:
-            self.flush()
+            self.flush(status=False)
         self.set_status(state, t, message, extra)
         self.log(f"run {state}{': ' + message if message else ''}")
         self._log.close()

@@ -86,7 +86,7 @@ class NullWriter:
     def append(self, row: dict[str, float], flush: bool | None = None, sinks=None) -> None:
         self.rows.append(row)
 
-    def flush(self) -> None:
+    def flush(self, status: bool = True) -> None:
         pass
 
     def set_status(self, *args, **kwargs) -> None:

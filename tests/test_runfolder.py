@@ -128,6 +128,11 @@ def test_validator_reports_each_problem(tmp_path, spec):
 def test_status_file(tmp_path, spec):
     w = RunWriter(tmp_path / "r", spec, "grid", "levels=0")
     assert json.loads((tmp_path / "r" / "status.json").read_text())["state"] == "running"
+    w.append({**{k: 1.0 for k in SERIES_VARIABLES}, "t": 3.0e11}, flush=True)
+    st = json.loads((tmp_path / "r" / "status.json").read_text())
+    assert st["state"] == "running" and st["t"] == 3.0e11  # follows the run's series
+    w.append({**{k: 1.0 for k in SERIES_VARIABLES}, "t": 4.0e11}, flush=False)
+    assert json.loads((tmp_path / "r" / "status.json").read_text())["t"] == 3.0e11
     w.close("failed", "boom")
     st = json.loads((tmp_path / "r" / "status.json").read_text())
     assert st["state"] == "failed" and st["message"] == "boom"
