@@ -142,13 +142,14 @@ def hydro_accelerations_av(pos, vel, table, active, nbrs, par, acc, dt_courant):
             s = fi * gi + table[j, COL_F] * gj
             vr = (vxi - vel[j, 0]) * dx + (vyi - vel[j, 1]) * dy + (vzi - vel[j, 2]) * dz
             cs_j = table[j, COL_CS]
+            inside = r < SUPPORT * max(hi, hj)  # the step sees neighbours, not the padding
             if signal:
                 w = min(vr, 0.0) * inv_r  # approaching pairs only
                 # -q/(Omega rho^2) of each side: 1/2 v_sig w / (Omega rho), v_sig = alpha c - beta w
                 vi = alpha_i * cs_i - beta * w
                 vj = table[j, COL_ALPHA] * cs_j - beta * w
                 s += 0.5 * w * (-vi * qi_fac * gi - vj * table[j, COL_INV_OMEGA_RHO] * gj)
-                if r < SUPPORT * max(hi, hj):  # neighbours only, not the padding
+                if inside:
                     sig_max = max(sig_max, max(cs_i, cs_j) - beta * w)
             else:
                 hij = 0.5 * (hi + hj)
@@ -157,7 +158,7 @@ def hydro_accelerations_av(pos, vel, table, active, nbrs, par, acc, dt_courant):
                 rhoij = 0.5 * (rho_i + table[j, COL_RHO])
                 alpha_ij = 0.5 * (alpha_i + table[j, COL_ALPHA])
                 s += 0.5 * (-alpha_ij * cij * mu + beta * mu * mu) / rhoij * (gi + gj)
-                if r < SUPPORT * max(hi, hj):
+                if inside:
                     sig_max = max(sig_max, -mu)
             ms = table[j, COL_MASS] * s
             ax -= ms * dx
