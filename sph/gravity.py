@@ -82,10 +82,10 @@ def opening_radius(tree: Tree, theta: float, criterion: str = "cell") -> np.ndar
 def target_groups(tree: Tree, active: np.ndarray, group_size: int, return_order: bool = False):
     """Split the targets into groups that share one tree walk.
 
-    The groups are the topmost tree nodes holding at most ``group_size``
-    particles; each group's active members are walked together, and a node is
-    accepted as a multipole only if the criterion holds for the group's whole
-    bounding box.
+    The groups are the topmost tree nodes holding at most ``group_size`` of
+    the active particles (``gravity_kernels.group_nodes``); each group's
+    members are walked together, and a node is accepted as a multipole only if
+    the criterion holds for the group's whole bounding box.
 
     Returns
     -------
@@ -105,15 +105,11 @@ def target_groups(tree: Tree, active: np.ndarray, group_size: int, return_order:
     by_slot = np.argsort(slots, kind="stable")
     targets = active[by_slot]
     slots = slots[by_slot]
-    nodes = gk.group_nodes(tree.count, tree.next_node, tree.is_leaf, int(group_size))
-    gid = np.searchsorted(tree.start[nodes], slots, side="right") - 1
-    counts = np.bincount(gid, minlength=nodes.shape[0])
-    keep = counts > 0
-    group_ptr = np.zeros(int(keep.sum()) + 1, dtype=np.int64)
-    np.cumsum(counts[keep], out=group_ptr[1:])
+    nodes, group_ptr = gk.group_nodes(slots, tree.start, tree.count, tree.next_node,
+                                      tree.is_leaf, int(group_size))
     if return_order:
-        return nodes[keep], group_ptr, targets, by_slot
-    return nodes[keep], group_ptr, targets
+        return nodes, group_ptr, targets, by_slot
+    return nodes, group_ptr, targets
 
 
 def tree_gravity(tree: Tree, pos, mass, h, active=None, *, G: float, theta: float = DEFAULT_THETA,

@@ -80,23 +80,41 @@ def _multipole(dx, dy, dz, soft2, m, qxx, qyy, qzz, qxy, qxz, qyz):
 
 
 @njit(cache=True)
-def group_nodes(count, next_node, is_leaf, group_size):
-    """Nodes that form target groups: the topmost nodes with ``count <= group_size``.
+def group_nodes(slots, start, count, next_node, is_leaf, group_size):
+    """Target groups: the topmost nodes holding at most ``group_size`` of the targets.
 
-    Leaves larger than ``group_size`` (coincident particles) are groups too.
-    The groups cover the sorted slots in increasing order without overlap.
+    ``slots`` are the targets' positions in the tree's sorted order, ascending.  A
+    node's targets are counted by bisection of ``slots`` over its slot range, so
+    groups follow the active particles: where few are active they share a larger
+    node (one walk for more targets), where all are active the groups are the
+    topmost nodes with at most ``group_size`` particles.  Nodes without targets
+    are skipped; leaves with more targets (coincident particles) are groups too.
+
+    Returns
+    -------
+    nodes : (G,) int64
+        Group nodes in increasing slot order (they do not overlap).
+    group_ptr : (G + 1,) int64
+        Group ``g`` holds ``slots[group_ptr[g]:group_ptr[g + 1]]``.
     """
     out = np.empty(count.shape[0], dtype=np.int64)
+    ptr = np.empty(count.shape[0] + 1, dtype=np.int64)
     n = 0
     k = 0
     while k >= 0:
-        if count[k] <= group_size or is_leaf[k]:
+        a = np.searchsorted(slots, start[k])
+        b = np.searchsorted(slots, start[k] + count[k])
+        if b == a:
+            k = next_node[k]
+        elif b - a <= group_size or is_leaf[k]:
             out[n] = k
+            ptr[n] = a
             n += 1
             k = next_node[k]
         else:
             k += 1
-    return out[:n].copy()
+    ptr[n] = slots.shape[0]
+    return out[:n].copy(), ptr[:n + 1].copy()
 
 
 @njit(cache=True, inline="always")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from sph.gravity import DEFAULT_THETA, direct_gravity, tree_gravity
+from sph.gravity import DEFAULT_THETA, direct_gravity, target_groups, tree_gravity
 from sph.softening import FORM_KERNEL_FIXED, FORM_KERNEL_H, FORM_PLUMMER
 from sph.tree import build_tree
 
@@ -107,6 +107,45 @@ def test_active_subset_equals_full_and_leaves_other_rows():
     rms, _ = _rms_and_p99(acc, acc_full, active)
     assert rms < 1e-3
     np.testing.assert_allclose(pot[active], pot_full[active], rtol=3e-4)
+
+
+def test_groups_are_the_topmost_nodes_with_few_active_particles():
+    """A sparse active set (a third of the inner fifth of an r^-2 sphere, like the
+    short-step particles of a collapse among their neighbours) is split into the topmost nodes holding at
+    most group_size of its members: a partition in tree order, no group over the
+    limit unless it is a leaf, and every enclosing node over the limit; the forces
+    of the walk stay within the tree's error bound."""
+    n, size = 20000, 64
+    pos = r2_sphere(n, 9)
+    mass = np.full(n, 1.0 / n)
+    h = _h_from_neighbours(pos)
+    tree = build_tree(pos, mass, h)
+    inner = np.sort(np.random.default_rng(10).choice(
+        np.argsort(np.linalg.norm(pos, axis=1))[: n // 5], n // 15, replace=False))
+    for active in (inner, np.arange(n)):
+        nodes, ptr, targets = target_groups(tree, active, size)
+        rank = np.empty(n, dtype=np.int64)
+        rank[tree.order] = np.arange(n)
+        slots = rank[targets]
+        assert np.all(np.diff(slots) > 0) and np.array_equal(np.sort(targets), np.sort(active))
+        lo, hi = tree.start[nodes], tree.start[nodes] + tree.count[nodes]
+        members = np.diff(ptr)
+        assert np.all(members > 0) and ptr[-1] == active.size
+        assert np.all(members[~tree.is_leaf[nodes]] <= size)
+        assert np.all(slots >= np.repeat(lo, members)) and np.all(slots < np.repeat(hi, members))
+        n_active_in = lambda a, b: np.searchsorted(slots, b) - np.searchsorted(slots, a)
+        for k in nodes[nodes != 0]:
+            a, b = tree.start[k], tree.start[k] + tree.count[k]
+            around = (tree.start <= a) & (tree.start + tree.count >= b) & (tree.count > b - a)
+            parent = np.flatnonzero(around)[np.argmin(tree.count[around])]
+            assert n_active_in(tree.start[parent], tree.start[parent] + tree.count[parent]) > size
+    groups_by_count = np.unique(np.searchsorted(tree.start[target_groups(tree, np.arange(n), size)[0]],
+                                                rank[inner], side="right"))
+    assert len(target_groups(tree, inner, size)[0]) < groups_by_count.size  # shared walks
+    acc, _ = tree_gravity(tree, pos, mass, h, inner, G=1.0)
+    ref, _ = direct_gravity(pos, mass, h, inner, G=1.0)
+    rms, _ = _rms_and_p99(acc, ref, inner)
+    assert rms < 1e-3
 
 
 @pytest.mark.parametrize("form", [FORM_KERNEL_H, FORM_PLUMMER])
