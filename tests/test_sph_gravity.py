@@ -111,10 +111,11 @@ def test_active_subset_equals_full_and_leaves_other_rows():
 
 def test_groups_are_the_topmost_nodes_with_few_active_particles():
     """A sparse active set (a third of the inner fifth of an r^-2 sphere, like the
-    short-step particles of a collapse among their neighbours) is split into the topmost nodes holding at
-    most group_size of its members: a partition in tree order, no group over the
-    limit unless it is a leaf, and every enclosing node over the limit; the forces
-    of the walk stay within the tree's error bound."""
+    short-step particles of a collapse among their neighbours) is split into the
+    topmost nodes holding at most group_size of its members: a partition in tree
+    order, no group over the limit unless it is a leaf, every enclosing node over
+    it, and fewer groups (shared walks) than the nodes of at most group_size
+    particles give; the forces stay within the tree's error bound."""
     n, size = 20000, 64
     pos = r2_sphere(n, 9)
     mass = np.full(n, 1.0 / n)
@@ -133,15 +134,17 @@ def test_groups_are_the_topmost_nodes_with_few_active_particles():
         assert np.all(members > 0) and ptr[-1] == active.size
         assert np.all(members[~tree.is_leaf[nodes]] <= size)
         assert np.all(slots >= np.repeat(lo, members)) and np.all(slots < np.repeat(hi, members))
-        n_active_in = lambda a, b: np.searchsorted(slots, b) - np.searchsorted(slots, a)
+        ends = tree.start + tree.count
         for k in nodes[nodes != 0]:
-            a, b = tree.start[k], tree.start[k] + tree.count[k]
-            around = (tree.start <= a) & (tree.start + tree.count >= b) & (tree.count > b - a)
+            a, b = tree.start[k], ends[k]
+            around = (tree.start <= a) & (ends >= b) & (tree.count > b - a)
             parent = np.flatnonzero(around)[np.argmin(tree.count[around])]
-            assert n_active_in(tree.start[parent], tree.start[parent] + tree.count[parent]) > size
-    groups_by_count = np.unique(np.searchsorted(tree.start[target_groups(tree, np.arange(n), size)[0]],
-                                                rank[inner], side="right"))
-    assert len(target_groups(tree, inner, size)[0]) < groups_by_count.size  # shared walks
+            a_parent = tree.start[parent]
+            inside = np.searchsorted(slots, ends[parent]) - np.searchsorted(slots, a_parent)
+            assert inside > size
+    full_groups = target_groups(tree, np.arange(n), size)[0]
+    by_count = np.unique(np.searchsorted(tree.start[full_groups], rank[inner], side="right"))
+    assert len(target_groups(tree, inner, size)[0]) < by_count.size
     acc, _ = tree_gravity(tree, pos, mass, h, inner, G=1.0)
     ref, _ = direct_gravity(pos, mass, h, inner, G=1.0)
     rms, _ = _rms_and_p99(acc, ref, inner)
