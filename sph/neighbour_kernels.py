@@ -1,16 +1,18 @@
 """Numba kernels for neighbour search on the octree of ``sph.tree``.
 
-Targets are grouped (topmost tree nodes with few particles); each group walks
+Targets are grouped (topmost tree nodes with few targets); each group walks
 the tree once, collecting the leaves whose particle bounding box comes closer
 to the group's box than the largest search radius, and each member then tests
-the particles of those leaves.  Two passes (count, then fill) give
-compressed-row (CSR) lists without locks.
+the particles of those leaves.  Consecutive groups form chunks, one per task of
+the parallel loop; a chunk writes its rows in one pass into a buffer of its own,
+and the rows are then copied into compressed-row (CSR) lists.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
+from numba.typed import List
 
 
 @njit(cache=True, inline="always")
@@ -90,27 +92,12 @@ def _gather_candidates(leaves, n_leaves, start, count, src_pos, src_h, order, sy
 
 
 @njit(cache=True, inline="always")
-def _count_within(xi, yi, zi, ri, x, y, z, reach):
-    """Number of columns with ``|x_i - x_j| < max(r_i, reach_j)`` (branch-free, vectorises)."""
-    n = 0
-    for c in range(x.shape[0]):
-        rx = xi - x[c]
-        ry = yi - y[c]
-        rz = zi - z[c]
-        lim = max(ri, reach[c])
-        n += rx * rx + ry * ry + rz * rz < lim * lim
-    return n
+def _append_within(xi, yi, zi, ri, x, y, z, reach, idx, buf, w):
+    """Append the candidates with ``|x_i - x_j| < max(r_i, reach_j)`` to ``buf[w:]``.
 
-
-@njit(cache=True, inline="always")
-def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset, n_row, buf):
-    """Write the ``n_row`` columns counted by :func:`_count_within` to ``out[offset:]``.
-
-    Branch-free: every candidate is stored at the next free slot of ``buf``
-    (length >= candidates; the slot never passes the candidate's own index) and the
-    slot advances only for a neighbour, so
-    the ~80% of candidates that fail cost no mispredicted branch; the row is
-    then copied out.
+    Branch-free: every candidate is written at the next free slot and the slot
+    advances only for a neighbour, so the ~80% of candidates that fail cost no
+    mispredicted branch.  ``buf`` needs ``w + len(idx)`` slots.  Returns the count.
     """
     n = 0
     for c in range(x.shape[0]):
@@ -118,20 +105,54 @@ def _fill_within(xi, yi, zi, ri, x, y, z, reach, idx, out, offset, n_row, buf):
         ry = yi - y[c]
         rz = zi - z[c]
         lim = max(ri, reach[c])
-        buf[n] = idx[c]
+        buf[w + n] = idx[c]
         n += rx * rx + ry * ry + rz * rz < lim * lim
-    n = min(n, n_row)  # the same test as the count; never write past the row
-    out[offset:offset + n] = buf[:n]
     return n
 
 
-#: Candidate leaves per group kept from the count pass for the fill pass (a group with
-#: more walks the tree again).
-LEAF_CAPACITY = 192
+#: Initial slots per target of a chunk's neighbour buffer (it doubles when full); twice
+#: the ~100 columns of a padded symmetric row at 50 neighbours.
+SLOTS_PER_TARGET = 200
+
+#: Chunks of groups per thread: each chunk fills its own buffer in one pass.
+CHUNKS_PER_THREAD = 8
+
+
+@njit(cache=True)
+def _chunk_lists(g0, g1, group_ptr, targets, row_of, pos, radius, symmetric, tree,
+                 row_count, local_start, first_slots):
+    """Neighbour rows of the targets of groups ``g0:g1`` in one buffer (one pass).
+
+    Fills ``row_count[row_of[t]]`` and ``local_start[t]`` (offset of target ``t``'s
+    row in the returned buffer) for the chunk's targets; returns the buffer.
+    """
+    src_pos, src_h, order = tree.pos, tree.h, tree.order
+    start, count, next_node, is_leaf = tree.start, tree.count, tree.next_node, tree.is_leaf
+    lo, hi, hmax = tree.lo, tree.hi, tree.hmax
+    leaves = np.empty(start.shape[0], dtype=np.int64)
+    buf = np.empty(max(first_slots, 1), dtype=np.int64)
+    w = 0
+    for g in range(g0, g1):
+        nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
+                               next_node, is_leaf, lo, hi, hmax, leaves)
+        rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order, symmetric)
+        for t in range(group_ptr[g], group_ptr[g + 1]):
+            if w + idx.shape[0] > buf.shape[0]:
+                grown = np.empty(max(2 * buf.shape[0], w + idx.shape[0]), dtype=np.int64)
+                grown[:w] = buf[:w]
+                buf = grown
+            i = targets[t]
+            n = _append_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i], rows[0], rows[1],
+                               rows[2], rows[3], idx, buf, w)
+            row_count[row_of[t]] = n
+            local_start[t] = w
+            w += n
+    return buf
 
 
 @njit(cache=True, parallel=True)
-def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, tree):
+def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, tree, n_threads,
+                            slots_per_target=SLOTS_PER_TARGET):
     """CSR neighbour lists with one tree walk per target group.
 
     Parameters
@@ -148,58 +169,48 @@ def grouped_neighbour_lists(group_ptr, targets, row_of, pos, radius, symmetric, 
         Accept ``|r_ij| < max(radius_i, 2 h_j)`` instead of ``< radius_i``.
     tree : sph.tree.Tree
         The octree (sources: its sorted positions and h).
+    n_threads : int
+        Threads of the call (``numba.get_num_threads()``); sets the number of chunks.
+    slots_per_target : int
+        First size of a chunk's buffer per target (it grows by doubling).
 
     Returns
     -------
     row_start, row_count : (M,) int64
-        Row ``r`` is ``nbr[row_start[r]:row_start[r] + row_count[r]]``.
+        Row ``r`` is ``nbr[row_start[r]:row_start[r] + row_count[r]]``; rows follow
+        each other in order.
     nbr : (sum(row_count),) int64
         Neighbour indices in the particle numbering of ``build_tree``.
     """
-    src_pos, src_h, order = tree.pos, tree.h, tree.order
-    start, count, next_node, is_leaf = tree.start, tree.count, tree.next_node, tree.is_leaf
-    lo, hi, hmax = tree.lo, tree.hi, tree.hmax
     m = targets.shape[0]
-    n_nodes = start.shape[0]
-    row_count = np.zeros(m, dtype=np.int64)
     n_groups = group_ptr.shape[0] - 1
-    # the candidate leaves of each group found by the count pass, reused by the fill pass
-    kept = np.empty((n_groups, LEAF_CAPACITY), dtype=np.int64)
-    n_kept = np.empty(n_groups, dtype=np.int64)
-    # two passes (count, then fill at the prefix-sum offsets); each group gathers
-    # its candidate particles into contiguous rows shared by its members
-    for g in prange(n_groups):
-        leaves = np.empty(n_nodes, dtype=np.int64)
-        nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius, symmetric,
-                               next_node, is_leaf, lo, hi, hmax, leaves)
-        n_kept[g] = nl
-        if nl <= LEAF_CAPACITY:
-            kept[g, :nl] = leaves[:nl]
-        rows, _ = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order, symmetric)
-        for t in range(group_ptr[g], group_ptr[g + 1]):
-            i = targets[t]
-            row_count[row_of[t]] = _count_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i],
-                                                 rows[0], rows[1], rows[2], rows[3])
+    row_count = np.zeros(m, dtype=np.int64)
+    local_start = np.zeros(m, dtype=np.int64)
+    # chunks of consecutive groups with about equal numbers of targets; each is
+    # filled in one pass into its own growing buffer, then copied to its rows
+    n_chunks = min(n_groups, CHUNKS_PER_THREAD * n_threads)
+    chunk_g = np.empty(n_chunks + 1, dtype=np.int64)
+    for c in range(n_chunks + 1):
+        chunk_g[c] = np.searchsorted(group_ptr, (c * m) // max(n_chunks, 1))
+    chunk_g[n_chunks] = n_groups
+    bufs = List()
+    for _ in range(n_chunks):
+        bufs.append(np.empty(0, dtype=np.int64))
+    for c in prange(n_chunks):
+        g0, g1 = chunk_g[c], chunk_g[c + 1]
+        slots = slots_per_target * (group_ptr[g1] - group_ptr[g0])
+        bufs[np.int64(c)] = _chunk_lists(g0, g1, group_ptr, targets, row_of, pos, radius, symmetric,
+                               tree, row_count, local_start, slots)
     row_start = np.zeros(m, dtype=np.int64)
     total = 0
-    for t in range(m):
-        row_start[t] = total
-        total += row_count[t]
+    for r in range(m):
+        row_start[r] = total
+        total += row_count[r]
     nbr = np.empty(total, dtype=np.int64)
-    for g in prange(n_groups):
-        nl = n_kept[g]
-        if nl <= LEAF_CAPACITY:
-            leaves = kept[g]
-        else:
-            leaves = np.empty(n_nodes, dtype=np.int64)
-            nl = _group_candidates(group_ptr[g], group_ptr[g + 1], targets, pos, radius,
-                                   symmetric, next_node, is_leaf, lo, hi, hmax, leaves)
-        rows, idx = _gather_candidates(leaves, nl, start, count, src_pos, src_h, order,
-                                       symmetric)
-        buf = np.empty(idx.shape[0], dtype=np.int64)
-        for t in range(group_ptr[g], group_ptr[g + 1]):
-            i = targets[t]
+    for c in prange(n_chunks):
+        buf = bufs[np.int64(c)]
+        for t in range(group_ptr[chunk_g[c]], group_ptr[chunk_g[c + 1]]):
             r = row_of[t]
-            _fill_within(pos[i, 0], pos[i, 1], pos[i, 2], radius[i], rows[0], rows[1], rows[2],
-                         rows[3], idx, nbr, row_start[r], row_count[r], buf)
+            a = local_start[t]
+            nbr[row_start[r]:row_start[r] + row_count[r]] = buf[a:a + row_count[r]]
     return row_start, row_count, nbr

@@ -11,6 +11,7 @@ N = 8e4 and about 50 neighbours per particle: see ``docs/sph_gravity.md``
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from . import neighbour_kernels as nk
@@ -26,7 +27,8 @@ def _grouped(tree: Tree, pos, radius, active, symmetric: bool):
     _, group_ptr, targets, by_slot = target_groups(tree, active, NEIGHBOUR_GROUP_SIZE,
                                                    return_order=True)
     return nk.grouped_neighbour_lists(group_ptr, targets, by_slot, pos, radius, symmetric,
-                                      tree._replace(size=float(tree.size)))
+                                      tree._replace(size=float(tree.size)),
+                                      numba.get_num_threads())
 
 
 def _prepare(tree: Tree, pos, active):

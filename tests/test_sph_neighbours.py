@@ -53,23 +53,26 @@ def test_all_particles_by_default():
     assert np.all(start[1:] == np.cumsum(count)[:-1])
 
 
-def test_groups_with_more_candidate_leaves_than_are_kept():
-    """A group whose candidate leaves exceed LEAF_CAPACITY walks the tree again in
-    the fill pass; its lists are still exact (one particle reaches every leaf)."""
-    from sph.neighbour_kernels import LEAF_CAPACITY
+def test_lists_are_exact_when_every_chunk_buffer_grows():
+    """Chunks that start with one slot per target grow their buffers (by doubling)
+    many times, and one row holds every particle; the lists are still exact and
+    in the order of ``active``."""
+    from sph import neighbour_kernels as nk
+    from sph.gravity import target_groups
 
     pos, h = _particles(n=6000, seed=5)
     h[17] = 50.0  # its search radius holds every particle
     tree = build_tree(pos, np.ones(len(h)), h, leaf_size=6)
-    assert int(tree.is_leaf.sum()) > LEAF_CAPACITY
-    active = np.arange(0, len(h), 7)
-    active = np.union1d(active, [17])
-    for rows, want_of in (
-            (_rows(*gather_neighbours(tree, pos, 2.0 * h, active)),
-             lambda r, i: r < 2.0 * h[i]),
-            (_rows(*symmetric_neighbours(tree, pos, h, active)),
-             lambda r, i: r < 2.0 * np.maximum(h, h[i]))):
+    active = np.union1d(np.arange(0, len(h), 7), [17])
+    _, group_ptr, targets, by_slot = target_groups(tree, active, 16, return_order=True)
+    for symmetric, want_of in ((False, lambda r, i: r < 2.0 * h[i]),
+                               (True, lambda r, i: r < 2.0 * np.maximum(h, h[i]))):
+        start, count, nbr = nk.grouped_neighbour_lists(
+            group_ptr, targets, by_slot, pos, 2.0 * h, symmetric,
+            tree._replace(size=float(tree.size)), 2, 1)
+        assert np.all(start[1:] == np.cumsum(count)[:-1])
+        rows = _rows(start, count, nbr)
         for i, got in zip(active, rows, strict=True):
             r = np.linalg.norm(pos - pos[i], axis=1)
             assert got == set(np.nonzero(want_of(r, i))[0].tolist())
-    assert len(rows[int(np.searchsorted(active, 17))]) == len(h)
+        assert len(rows[int(np.searchsorted(active, 17))]) == len(h)
