@@ -387,37 +387,39 @@ class RunWriter:
         return {"keys": np.array(keys, dtype="S"), "values": values,
                 "sink_ids": ids, "sink_m": m, "sink_x": x, "sink_v": v}
 
-    def dataset(self):
-        """The series so far as an xarray Dataset: every variable any row holds, in the
-        order first seen, NaN in the rows that lack it (a quantity that starts to exist
-        mid-run, such as the mass on a level an adaptive mesh creates later)."""
-        import xarray as xr
-
+    def columns(self) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+        """The series so far: {variable: (T,) float64} for every variable any row holds,
+        in the order first seen, NaN in the rows that lack it (a quantity that starts to
+        exist mid-run, such as the mass on a level an adaptive mesh creates later), and
+        {variable: units}."""
         keys = (list(dict.fromkeys(k for r in self.rows for k in r)) if self.rows
                 else list(SERIES_VARIABLES))
-        data = {k: ("time", np.array([r.get(k, np.nan) for r in self.rows])) for k in keys}
-        ds = xr.Dataset(data)
-        for k in keys:
-            ds[k].attrs["units"] = SERIES_VARIABLES.get(
-                k, LOOP_VARIABLES.get(k, self.attrs.get(f"units_{k}", "")))
-        ds = _with_sink_records(ds, self.sink_rows)
-        ds.attrs.update({"case": self.spec.name, "solver": self.solver,
-                         "resolution": self.resolution, "t_ff_quoted": self.spec.time.t_ff_quoted})
-        for k, v in self.attrs.items():
-            if not k.startswith("units_"):
-                ds.attrs[k] = v
-        return ds
+        cols = {k: np.array([r.get(k, np.nan) for r in self.rows], dtype=np.float64)
+                for k in keys}
+        units = {k: SERIES_VARIABLES.get(
+            k, LOOP_VARIABLES.get(k, self.attrs.get(f"units_{k}", ""))) for k in keys}
+        return cols, units
+
+    def file_attrs(self) -> dict[str, Any]:
+        """series.nc's global attributes: case, solver, resolution, t_ff_quoted [s] and
+        the method's own (the writer's ``attrs`` without the ``units_*`` entries)."""
+        attrs = {"case": self.spec.name, "solver": self.solver,
+                 "resolution": self.resolution, "t_ff_quoted": self.spec.time.t_ff_quoted}
+        attrs.update({k: v for k, v in self.attrs.items() if not k.startswith("units_")})
+        return attrs
 
     def flush(self, status: bool = True) -> None:
         """Write series.nc atomically; with ``status``, status.json then says "running"
         at the time of the last row (so that it follows a long run, not only its start
         and end)."""
-        ds = self.dataset()
+        cols, units = self.columns()
+        sinks = _sink_arrays(self.sink_rows)
+        nbytes = sum(c.nbytes for c in cols.values()) + sum(a.nbytes for a in sinks)
         tmp = self.path / ".series.nc.tmp"
-        ensure_space(self.path, 2 * ds.nbytes + 16 * 1024, "series.nc")
+        ensure_space(self.path, 2 * nbytes + 16 * 1024, "series.nc")
         start = time.monotonic()
         try:
-            ds.to_netcdf(tmp, engine="h5netcdf")
+            write_series_file(tmp, cols, units, sinks, self.file_attrs())
             os.replace(tmp, self.path / "series.nc")
             self._last_flush = time.monotonic()
             self._flush_cost = self._last_flush - start
@@ -481,18 +483,40 @@ def _rows_of_record(record: dict[str, Any]):
     return keys, values, records
 
 
-def _with_sink_records(ds, records):
-    """``ds`` with the per-sink variables of :data:`SINK_VARIABLES` (none: no sink ever)."""
-    ids, m, x, v = _sink_arrays(records)
-    if ids.size == 0:
-        return ds
-    ds = ds.assign_coords(sink=("sink", ids), xyz=("xyz", ["x", "y", "z"]))
-    ds["sink_m"] = (("time", "sink"), m)
-    ds["sink_x"] = (("time", "sink", "xyz"), x)
-    ds["sink_v"] = (("time", "sink", "xyz"), v)
-    for k, unit in SINK_VARIABLES.items():
-        ds[k].attrs["units"] = unit
-    return ds
+def write_series_file(path: Path, columns: dict[str, np.ndarray], units: dict[str, str],
+                      sinks: tuple[np.ndarray, ...], attrs: dict[str, Any]) -> None:
+    """Write a series as netCDF-4 with h5netcdf (xarray reads it back as the Dataset
+    the module docstring describes).
+
+    ``columns``: {name: (T,) float64} on dimension ``time``, each with its ``units``;
+    ``sinks``: (ids (S,), m (T, S), x (T, S, 3), v (T, S, 3)) of :func:`_sink_arrays`,
+    written as the variables of :data:`SINK_VARIABLES` with coordinates ``sink`` (ids)
+    and ``xyz`` only when S > 0; ``attrs``: the global attributes.  h5netcdf without
+    xarray, so that a run does not import xarray (about a second) to write its series.
+    """
+    import h5netcdf
+    import h5py
+
+    n = len(next(iter(columns.values()))) if columns else 0
+    ids, m, x, v = sinks
+    with h5netcdf.File(path, "w") as f:
+        f.dimensions["time"] = n
+        for k, col in columns.items():
+            var = f.create_variable(k, ("time",), np.float64, data=col)
+            var.attrs["units"] = units.get(k, "")
+        if ids.size:
+            f.dimensions["sink"] = ids.size
+            f.dimensions["xyz"] = 3
+            f.create_variable("sink", ("sink",), np.int64, data=ids)
+            f.create_variable("xyz", ("xyz",), h5py.string_dtype(),
+                              data=np.array(["x", "y", "z"], dtype=object))
+            for k, data, dims in (("sink_m", m, ("time", "sink")),
+                                  ("sink_x", x, ("time", "sink", "xyz")),
+                                  ("sink_v", v, ("time", "sink", "xyz"))):
+                var = f.create_variable(k, dims, np.float64, data=data)
+                var.attrs["units"] = SINK_VARIABLES[k]
+        for k, val in attrs.items():
+            f.attrs[k] = val
 
 
 def read_sink_records(ds) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:

@@ -182,3 +182,39 @@ def test_a_variable_that_appears_mid_run_is_kept(tmp_path, spec):
     with xr.open_dataset(tmp_path / "r" / "series.nc", engine="h5netcdf") as ds:
         got = ds["mass_level_3"].values
     assert np.isnan(got[0]) and got[1] == 0.25 and np.isnan(got[2])
+
+
+def test_series_file_reads_back_as_written(tmp_path, spec):
+    """series.nc holds every row's values, the units, the global attributes (str, int,
+    float) and the per-sink record (a sink that appears at the second row: NaN before),
+    exactly as xarray reads them back."""
+    from cases.sinks import SinkState
+
+    w = RunWriter(tmp_path / "r", spec, "sph", "N=10",
+                  attrs={"softening": "kernel", "n_particles": 10, "rho_crit": 2.5e-17,
+                         "units_extra": "cm", "guard": 0.5})
+    rows = [{k: float(i + 1) * (j + 1) for j, k in enumerate(SERIES_VARIABLES)}
+            for i in range(3)]
+    sink = SinkState([7], [2.0e30], [[1.0, 2.0, 3.0]], [[4.0, 5.0, 6.0]], [[0.0] * 3],
+                     [1.0])
+    w.append(rows[0] | {"extra": 9.0})
+    w.append(rows[1], sinks=sink)
+    w.append(rows[2], sinks=sink)
+    w.close()
+    run = read_run(tmp_path / "r")
+    ds = run.series
+    for k in SERIES_VARIABLES:
+        assert ds[k].dims == ("time",)
+        assert ds[k].attrs["units"] == SERIES_VARIABLES[k]
+        np.testing.assert_array_equal(ds[k].values, [r[k] for r in rows])
+    assert ds["extra"].attrs["units"] == "cm"
+    assert ds["extra"].values[0] == 9.0 and np.isnan(ds["extra"].values[1:]).all()
+    assert ds.attrs["softening"] == "kernel" and ds.attrs["n_particles"] == 10
+    assert ds.attrs["rho_crit"] == 2.5e-17 and ds.attrs["case"] == "bb93"
+    assert ds.attrs["solver"] == "sph" and ds.attrs["resolution"] == "N=10"
+    assert "units_extra" not in ds.attrs
+    assert list(ds["sink"].values) == [7] and list(ds["xyz"].values) == ["x", "y", "z"]
+    assert np.isnan(ds["sink_m"].values[0, 0]) and ds["sink_m"].values[2, 0] == 2.0e30
+    np.testing.assert_array_equal(ds["sink_v"].values[1, 0], [4.0, 5.0, 6.0])
+    assert ds["sink_x"].dims == ("time", "sink", "xyz")
+    assert ds["sink_x"].attrs["units"] == "cm"
