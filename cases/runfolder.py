@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError
-from .spec import CaseSpec, SpecError, spec_from_dict
+from .spec import CaseSpec, SpecError, stored_spec_from_dict
 
 #: Required series variables and their units.
 SERIES_VARIABLES: dict[str, str] = {
@@ -282,7 +282,7 @@ class RunWriter:
             meta = tomllib.loads((path / "run.toml").read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise RunFolderError(f"{path}: cannot resume, run.toml unreadable ({exc})") from None
-        old = spec_from_dict(meta["spec"], source=str(path / "run.toml"))
+        old = stored_spec_from_dict(meta["spec"], source=str(path / "run.toml"))
         diff = spec_differences(old, spec)
         if diff:
             raise RunFolderError(
@@ -578,7 +578,7 @@ def read_run(path: str | Path) -> Run:
     if problems:
         raise RunFolderError(f"{path}: " + "; ".join(problems))
     meta = tomllib.loads((path / "run.toml").read_text())
-    spec = spec_from_dict(meta["spec"], source=str(path / "run.toml"))
+    spec = stored_spec_from_dict(meta["spec"], source=str(path / "run.toml"))
     with xr.open_dataset(path / "series.nc", engine="h5netcdf") as ds:
         series = ds.load()
     status = json.loads((path / "status.json").read_text()) if (
@@ -612,7 +612,7 @@ def validate_run(path: str | Path) -> list[str]:
         if "solver" in run and not (isinstance(name, str) and name.isidentifier()):
             problems.append(f"run.toml solver {name!r} is not a method's name")
         try:
-            spec_from_dict(meta.get("spec", {}), source="run.toml [spec]")
+            stored_spec_from_dict(meta.get("spec", {}), source="run.toml [spec]")
         except SpecError as exc:
             problems.append(f"run.toml [spec] is invalid: {exc}")
     if not (path / "series.nc").exists():

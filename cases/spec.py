@@ -151,9 +151,9 @@ class Grid:
     poisson_rtol: float = _f(1e-8, "", "relative residual ||b - A phi|| / ||b|| of each "
                              "Poisson solve with poisson_tolerance = fixed (the first solve "
                              "with truncation)", min=1e-14, max=1e-2)
-    poisson_guess: str = _f("previous", "", "initial guess of each Poisson solve: previous "
-                            "(the last potential) | extrapolated (the last two, linearly in "
-                            "time; docs/poisson.md)", kind=str,
+    poisson_guess: str = _f("extrapolated", "", "initial guess of each Poisson solve: "
+                            "previous (the last potential) | extrapolated (the last two, "
+                            "linearly in time; docs/poisson.md)", kind=str,
                             choices=("previous", "extrapolated"))
 
 
@@ -405,6 +405,26 @@ def spec_from_dict(data: dict[str, Any], source: str = "<dict>") -> CaseSpec:
     spec = CaseSpec(name=name, description=desc, **kwargs)
     _check_consistency(spec)
     return spec
+
+
+#: Keys whose default changed after run folders had been written without them: (section,
+#: key) -> the value that describes a stored spec that does not name the key, i.e. what
+#: the code did before the key existed.  A run.toml names every key of its time, so only
+#: folders older than a key lack it.
+STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previous"}
+
+
+def stored_spec_from_dict(data: dict[str, Any], source: str = "<stored>") -> CaseSpec:
+    """:func:`spec_from_dict` for a spec a run wrote (run.toml ``[spec]``): a key of
+    :data:`STORED_DEFAULTS` that the stored spec lacks takes its stored default, not
+    today's default, so that an older run folder still says what it ran."""
+    if isinstance(data, dict):
+        data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+        for (sec, key), value in STORED_DEFAULTS.items():
+            section = data.setdefault(sec, {})
+            if isinstance(section, dict):
+                section.setdefault(key, value)
+    return spec_from_dict(data, source=source)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -115,3 +115,41 @@ def test_parse_override_reads_toml_values():
     assert parse_override("sph.epsilon=h") == ("sph.epsilon", "h")
     assert parse_override("sph.epsilon=\"h\"") == ("sph.epsilon", "h")
     assert parse_override("grid.levels=2") == ("grid.levels", 2)
+
+
+def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
+    """grid.poisson_guess defaults to extrapolated for new runs; a run.toml written before
+    the key existed (which does not name it) describes a run with the previous potential
+    as guess, so a stored spec without the key reads as "previous"; one that names it
+    keeps its value."""
+    from cases.spec import stored_spec_from_dict
+
+    spec = load_case("bb93")
+    assert spec.grid.poisson_guess == "extrapolated"
+    old = spec.to_dict()
+    del old["grid"]["poisson_guess"]
+    assert stored_spec_from_dict(old).grid.poisson_guess == "previous"
+    assert "poisson_guess" not in old["grid"]  # the caller's dict is not changed
+    named = load_case("bb93", ["grid.poisson_guess=extrapolated"]).to_dict()
+    assert stored_spec_from_dict(named).grid.poisson_guess == "extrapolated"
+
+
+def test_an_old_run_folder_is_not_resumed_under_a_changed_default(tmp_path):
+    """Resuming a run whose run.toml predates grid.poisson_guess with today's default
+    would continue it with another guess: refused, naming the key; with the old value
+    requested the resume is accepted."""
+    import tomllib
+
+    from cases.runfolder import SERIES_VARIABLES, RunFolderError, RunWriter, read_run, toml_dumps
+
+    spec = load_case("bb93", ["grid.poisson_guess=previous"])
+    w = RunWriter(tmp_path / "r", spec, "grid", "levels=0")
+    w.append({k: 1.0 for k in SERIES_VARIABLES})
+    w.close()
+    meta = tomllib.loads((tmp_path / "r" / "run.toml").read_text())
+    del meta["spec"]["grid"]["poisson_guess"]
+    (tmp_path / "r" / "run.toml").write_text(toml_dumps(meta))
+    assert read_run(tmp_path / "r").spec.grid.poisson_guess == "previous"
+    with pytest.raises(RunFolderError, match="grid.poisson_guess"):
+        RunWriter.resume(tmp_path / "r", load_case("bb93"), 0.0, 0)
+    RunWriter.resume(tmp_path / "r", spec, 0.0, 0).close()
