@@ -18,7 +18,9 @@ def bench_run(entry: SolverEntry, spec: CaseSpec, until: float | None) -> dict:
 
     Returns wall_s (the run's own wall time, set-up and compilation excluded),
     setup_s (initial conditions and compilation), cpu_s, steps,
-    updates_per_second, peak_rss_mb, threads and the time reached.
+    updates_per_second, peak_rss_mb, threads, the time reached and ``split``: the
+    solver's own wall seconds per part of its steps (the ``*_seconds`` of status.json,
+    e.g. gravity_seconds, transport_seconds for the grid).
     """
     with tempfile.TemporaryDirectory(prefix="sphgrid-bench-") as tmp:
         out = Path(tmp) / "run"
@@ -39,6 +41,8 @@ def bench_run(entry: SolverEntry, spec: CaseSpec, until: float | None) -> dict:
         "peak_rss_mb": status.get("peak_rss_mb"),
         "threads": int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1)),
     }
+    summary["split"] = {k: v for k, v in status.items()
+                        if k.endswith("_seconds") and isinstance(v, (int, float))}
     updates = status.get("updates")
     summary["updates_per_second"] = updates / wall if updates and wall > 0 else None
     return summary

@@ -218,3 +218,5 @@ def test_bench_run_reports_cost(tmp_path):
     assert r["updates_per_second"] > 0 and r["peak_rss_mb"] > 0 and r["cpu_s"] >= 0
     for key in ("wall_s", "setup_s", "threads"):
         assert key in r
+    # the solver's own split: the toy times its steps as toy_seconds, part of the run
+    assert 0 < r["split"]["toy_seconds"] <= r["wall_s"]
