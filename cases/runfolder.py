@@ -357,8 +357,8 @@ class RunWriter:
         series.nc is rewritten when ``flush`` is true, not when it is false, and by
         default when :data:`FLUSH_INTERVAL_S` of wall time, and at least
         :data:`FLUSH_COST_FACTOR` times the last rewrite's duration, have passed since
-        the last write (a rewrite costs ~0.1-0.4 s); :meth:`flush` and :meth:`close`
-        write it too.
+        the last write (a rewrite of a few hundred rows costs ~0.05 s); :meth:`flush`
+        and :meth:`close` write it too.
         """
         missing = [k for k in SERIES_VARIABLES if k not in row]
         if missing:
@@ -373,6 +373,10 @@ class RunWriter:
         if flush:
             self.flush()
 
+    def _row_keys(self) -> list[str]:
+        """Every variable any row holds, in the order first seen."""
+        return list(dict.fromkeys(k for r in self.rows for k in r))
+
     def series_record(self) -> dict[str, Any]:
         """The rows so far as arrays, for a checkpoint to hold (:meth:`resume` reads it).
 
@@ -380,7 +384,7 @@ class RunWriter:
         the per-sink record ``sink_ids`` (S,), ``sink_m`` (T, S), ``sink_x``,
         ``sink_v`` (T, S, 3), cgs, NaN while a sink does not exist.
         """
-        keys = list(dict.fromkeys(k for r in self.rows for k in r))
+        keys = self._row_keys()
         values = np.array([[r.get(k, np.nan) for k in keys] for r in self.rows],
                           dtype=np.float64).reshape(len(self.rows), len(keys))
         ids, m, x, v = _sink_arrays(self.sink_rows)
@@ -392,8 +396,7 @@ class RunWriter:
         in the order first seen, NaN in the rows that lack it (a quantity that starts to
         exist mid-run, such as the mass on a level an adaptive mesh creates later), and
         {variable: units}."""
-        keys = (list(dict.fromkeys(k for r in self.rows for k in r)) if self.rows
-                else list(SERIES_VARIABLES))
+        keys = self._row_keys() or list(SERIES_VARIABLES)
         cols = {k: np.array([r.get(k, np.nan) for r in self.rows], dtype=np.float64)
                 for k in keys}
         units = {k: SERIES_VARIABLES.get(
