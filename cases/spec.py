@@ -153,8 +153,9 @@ class Grid:
                              "with truncation)", min=1e-14, max=1e-2)
     poisson_guess: str = _f("extrapolated", "", "initial guess of each Poisson solve: "
                             "previous (the last potential) | extrapolated (the last two, "
-                            "linearly in time; docs/poisson.md)", kind=str,
-                            choices=("previous", "extrapolated"))
+                            "linearly in time) | quadratic (the last three, quadratically "
+                            "in time; docs/poisson.md)", kind=str,
+                            choices=("previous", "extrapolated", "quadratic"))
 
 
 @dataclass(frozen=True)

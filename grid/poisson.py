@@ -50,10 +50,16 @@ TRUNCATION_FRACTION = 0.1
 RTOL_FLOOR = 1e-10
 RTOL_CEILING = 1e-3
 #: Initial guesses of a solve (``grid.poisson_guess``).
-GUESSES = ("previous", "extrapolated")
+GUESSES = ("previous", "extrapolated", "quadratic")
 #: Largest extrapolation weight (t - t_n) / (t_n - t_{n-1}): beyond two intervals a
 #: linear extrapolation of the potential is no better founded than the last solution.
 MAX_EXTRAPOLATION = 2.0
+#: Largest |coefficient| of a quadratic guess; beyond it (nearly coincident earlier
+#: solves, whose differences would amplify their iteration errors) the guess is linear.
+#: Equal steps give (3, -3, 1) at one step ahead and (6, -8, 3) at two.
+MAX_GUESS_COEFFICIENT = 10.0
+#: Solutions kept per level for each guess (the last one included).
+_KEPT = {"previous": 1, "extrapolated": 2, "quadratic": 3}
 #: Coarsening stops once a level has at most this many cells (solved directly).
 COARSEST_CELLS = 1000
 
@@ -203,10 +209,11 @@ class LevelPoisson:
     coarse_operator : {"rediscretised", "galerkin"}, optional
         Coarse-level matrices: the same 7-point operator on each coarse DMDA
         (default when every level halves every axis) or P^T A P.
-    guess : {"previous", "extrapolated"}
-        Initial guess of a solve: the previous solution, or the last two solutions
+    guess : {"previous", "extrapolated", "quadratic"}
+        Initial guess of a solve: the previous solution, the last two solutions
         extrapolated linearly in time to the time of this solve (when the solve is
-        given its time and two earlier timed solves exist; else the previous one).
+        given its time and two earlier timed solves exist; else the previous one), or
+        the last three extrapolated quadratically (linearly while only two are known).
 
     Notes
     -----
@@ -274,10 +281,14 @@ class LevelPoisson:
         self.x = self.da.createGlobalVec()
         self.b = self.da.createGlobalVec()
         self.x.set(0.0)
-        #: the solution before the last and the times [s] of the last two timed solves
-        #: (extrapolated guesses); None until known
-        self.x_prev = self.da.createGlobalVec() if guess == "extrapolated" else None
-        self.times: list[float | None] = [None, None]
+        #: the solutions before the last (extrapolated guesses: one, quadratic: two);
+        #: None when the guess does not keep them
+        kept = _KEPT[guess]
+        self.x_prev = self.da.createGlobalVec() if kept >= 2 else None
+        self.x_prev2 = self.da.createGlobalVec() if kept >= 3 else None
+        #: times [s] of the last solves, oldest first (None: unknown); two entries, three
+        #: with the quadratic guess
+        self.times: list[float | None] = [None] * max(kept, 2)
         self.setup_seconds = 0.0
         self._set_up = False
         #: several ranks: potentials are returned whole on every rank (:meth:`whole`)
@@ -383,19 +394,36 @@ class LevelPoisson:
         """Change the relative tolerance of the next solves."""
         self.ksp.setTolerances(rtol=rtol)
 
-    def _initial_guess(self, t: float | None) -> float:
-        """Put this solve's initial guess into ``x``; returns the extrapolation weight
-        w (guess = x_n + w (x_n - x_{n-1}); 0: the previous solution)."""
+    def _initial_guess(self, t: float | None) -> tuple[float, int]:
+        """Put this solve's initial guess into ``x`` and shift the kept solutions
+        (afterwards ``x_prev`` is x_n, ``x_prev2`` x_{n-1}).
+
+        Returns (w, order): w = (t - t_n) / (t_n - t_{n-1}), clipped to
+        [0, MAX_EXTRAPOLATION] (0 without the times), and the order of the guess in
+        time (0: the previous solution, 1: linear, 2: quadratic through t_n, t_{n-1},
+        t_{n-2}, evaluated at t_n + w (t_n - t_{n-1})).
+        """
         if self.x_prev is None:
-            return 0.0
-        t_prev, t_last = self.times
+            return 0.0, 0
+        t_older, t_prev, t_last = ([None] + self.times)[-3:]
         w = 0.0
         if t is not None and t_prev is not None and t_last is not None and t_last > t_prev:
             w = min(max((t - t_last) / (t_last - t_prev), 0.0), MAX_EXTRAPOLATION)
+        if self.x_prev2 is not None:
+            if w > 0.0 and t_older is not None and t_prev > t_older:
+                c = _lagrange_coefficients(t_last + w * (t_last - t_prev),
+                                           (t_last, t_prev, t_older))
+                if max(abs(v) for v in c) <= MAX_GUESS_COEFFICIENT:
+                    # x_prev2 <- c0 x_n + c1 x_{n-1} + c2 x_{n-2}, then rotate the names
+                    self.x_prev2.scale(c[2])
+                    self.x_prev2.maxpy([c[0], c[1]], [self.x, self.x_prev])
+                    self.x, self.x_prev, self.x_prev2 = self.x_prev2, self.x, self.x_prev
+                    return w, 2
+            self.x_prev.copy(self.x_prev2)
         # x_prev <- x_n + w (x_n - x_{n-1}), then swap: x = guess, x_prev = x_n
         self.x_prev.axpby(1.0 + w, -w, self.x)
         self.x.swap(self.x_prev)
-        return w
+        return w, (1 if w > 0.0 else 0)
 
     def solve(self, rhs: np.ndarray, t: float | None = None) -> tuple[np.ndarray, dict]:
         """Solve A phi = b from the previous solution (or from the last two, extrapolated
@@ -427,10 +455,10 @@ class LevelPoisson:
             self.setup_seconds = time.perf_counter() - start
             self._set_up = True
         start = time.perf_counter()
-        weight = self._initial_guess(t)
+        weight, order = self._initial_guess(t)
         self.ksp.solve(self.b, self.x)
         seconds = time.perf_counter() - start
-        self.times = [self.times[1], t] if t is not None else [None, None]
+        self.times = self.times[1:] + [t] if t is not None else [None] * len(self.times)
         if self.periodic:
             self._nullspace.remove(self.x)
         b_norm = self.b.norm()
@@ -448,6 +476,7 @@ class LevelPoisson:
             "mg_levels": len(self.level_shapes),
             "rtol": float(self.ksp.getTolerances()[0]),
             "guess_weight": weight,
+            "guess_order": order,
         }
         if reason < 0:
             raise PoissonError(f"KSP diverged (reason {reason}): {stats}")
@@ -459,7 +488,7 @@ class LevelPoisson:
     def reset(self) -> None:
         """Forget the previous solutions (next solve starts from zero)."""
         self.x.set(0.0)
-        self.times = [None, None]
+        self.times = [None] * len(self.times)
 
     def vector_array(self, vec) -> np.ndarray:
         """A copy of a level vector as a flat array over the whole level (gathered when
@@ -477,10 +506,20 @@ class LevelPoisson:
 
     def destroy(self) -> None:
         """Free the PETSc objects."""
-        for obj in [self.ksp, self.x, self.b, *([self.x_prev] if self.x_prev is not None else []),
+        kept = [v for v in (self.x_prev, self.x_prev2) if v is not None]
+        for obj in [self.ksp, self.x, self.b, *kept,
                     *self._operators, *self._prolongations,
                     *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
+
+
+def _lagrange_coefficients(s: float, nodes: tuple[float, float, float]) -> tuple[float, ...]:
+    """Coefficients of the quadratic through values at the three ``nodes`` evaluated at
+    ``s``: f(s) = sum_i c_i f(nodes[i])."""
+    a, b, c = nodes
+    return ((s - b) * (s - c) / ((a - b) * (a - c)),
+            (s - a) * (s - c) / ((b - a) * (b - c)),
+            (s - a) * (s - b) / ((c - a) * (c - b)))
 
 
 class NestedPoisson:
@@ -514,9 +553,9 @@ class NestedPoisson:
         the level's previous potential (:func:`grid.poisson_kernels.truncation_norm`),
         clipped to [RTOL_FLOOR, RTOL_CEILING] of ||b|| (``rtol`` for the first solve).
         It overrides a ``-ksp_rtol`` option.
-    guess : {"previous", "extrapolated"}
+    guess : {"previous", "extrapolated", "quadratic"}
         Initial guess of each level's solve (:class:`LevelPoisson`); "extrapolated"
-        needs the solves' times (``t`` of :meth:`solve`).
+        and "quadratic" need the solves' times (``t`` of :meth:`solve`).
 
     Attributes
     ----------
@@ -714,26 +753,37 @@ class NestedPoisson:
     def warm_start_state(self) -> dict[str, np.ndarray]:
         """What the next solves start from, for checkpoints: ``x_k`` (the last solution
         of level k) and, with extrapolated guesses, ``xprev_k`` and ``times_k`` (the
-        times of the last two solves [s], NaN where unknown)."""
+        times of the last solves [s], oldest first, NaN where unknown), with quadratic
+        ones also ``xprev2_k``."""
         out = {}
         for k, lev in enumerate(self.levels):
             out[f"x_{k}"] = lev.vector_array(lev.x)
             if lev.x_prev is not None:
                 out[f"xprev_{k}"] = lev.vector_array(lev.x_prev)
                 out[f"times_{k}"] = np.array([np.nan if t is None else t for t in lev.times])
+            if lev.x_prev2 is not None:
+                out[f"xprev2_{k}"] = lev.vector_array(lev.x_prev2)
         return out
 
     def restore_warm_start(self, state: dict[str, np.ndarray]) -> None:
         """Set what the next solves start from (:meth:`warm_start_state`; a state
-        without ``xprev_k`` starts the extrapolation afresh)."""
+        without the earlier solutions this guess needs starts the extrapolation
+        afresh)."""
         for k, lev in enumerate(self.levels):
             lev.set_vector_array(lev.x, state[f"x_{k}"])
-            if lev.x_prev is not None and f"xprev_{k}" in state:
-                lev.set_vector_array(lev.x_prev, state[f"xprev_{k}"])
-                lev.times = [None if not np.isfinite(t) else float(t)
-                             for t in np.asarray(state[f"times_{k}"], dtype=np.float64)]
-            elif lev.x_prev is not None:
-                lev.times = [None, None]
+            n = len(lev.times)
+            lev.times = [None] * n
+            if lev.x_prev is None or f"xprev_{k}" not in state:
+                continue
+            times = [None if not np.isfinite(t) else float(t)
+                     for t in np.asarray(state[f"times_{k}"], dtype=np.float64)]
+            lev.set_vector_array(lev.x_prev, state[f"xprev_{k}"])
+            if lev.x_prev2 is not None:
+                if f"xprev2_{k}" in state:
+                    lev.set_vector_array(lev.x_prev2, state[f"xprev2_{k}"])
+                else:
+                    times = [None] + times[-2:]  # x_{n-2} unknown: linear next
+            lev.times = ([None] * n + times)[-n:]
 
     def close(self) -> None:
         """Free the PETSc objects and remove the options this solver added."""

@@ -95,6 +95,102 @@ def test_warm_start_state_round_trips():
     b.close()
 
 
+def _orders(guess, times, rtol=1e-8):
+    """Iterations and guess orders of solves of a Gaussian moving 1% of a cell per solve
+    at the given times."""
+    g = single(16)
+    solver = NestedPoisson([g], G=G, rtol=rtol, guess=guess)
+    its, orders = [], []
+    for i, t in enumerate(times):
+        solver.solve([gaussian_density(_moved(g, STEP * i), SIGMA, MASS)], t=t)
+        its.append(solver.last_stats[0]["iterations"])
+        orders.append(solver.last_stats[0]["guess_order"])
+    solver.close()
+    return its, orders
+
+
+def test_quadratic_guess_is_exact_for_a_density_quadratic_in_time():
+    """rho(t) = g0 + t g1 + t^2 g2 with fixed face potentials makes b, and so phi,
+    quadratic in t (the faces are held fixed because the multipole expansion about the
+    centre of mass is not linear in rho).  After three solves to rtol 1e-12 at unequal times, the
+    quadratic guess for a fourth time has a residual sum_i |c_i| ||r_i|| <=
+    3 * MAX_GUESS_COEFFICIENT * 1e-12 ||b_i||, far below rtol 1e-9: no iteration is needed.
+    The linear guess misses the t^2 term (a residual of order 1e-3 here) and iterates."""
+    g = single(CELLS)
+    parts = [gaussian_density(_moved(g, shift), SIGMA, MASS) for shift in (0.0, 0.5, -0.3)]
+    times = [0.0, 1.0, 3.0, 3.5]
+
+    def rho(t):
+        return parts[0] + 0.01 * t * parts[1] + 0.01 * t * t * parts[2]
+
+    results = {}
+    for guess in ("extrapolated", "quadratic"):
+        solver = NestedPoisson([g], G=G, rtol=1e-12, guess=guess)
+        faces = solver.boundary_values(0, parts[0])
+        for t in times[:3]:
+            solver.solve_level(0, rho(t), faces=faces, t=t)
+        solver.levels[0].set_rtol(1e-9)
+        solver.solve_level(0, rho(times[3]), faces=faces, t=times[3])
+        results[guess] = (solver.last_stats[0]["iterations"], solver.last_stats[0]["guess_order"])
+        solver.close()
+    print("iterations, guess order", results)
+    assert results["quadratic"] == (0, 2)
+    assert results["extrapolated"][1] == 1 and results["extrapolated"][0] >= 1
+
+
+def test_quadratic_guess_falls_back_to_linear():
+    """Linear while only two timed solves are known, and when the earlier solves are so
+    close in time that the quadratic's coefficients would exceed MAX_GUESS_COEFFICIENT
+    (times 1, 1.0001, 2 extrapolated to 3: |c_2| ~ 2e4)."""
+    _, orders = _orders("quadratic", [0.0, 1.0, 2.0, 3.0, 4.0])
+    assert orders == [0, 0, 1, 2, 2]
+    _, orders = _orders("quadratic", [0.0, 1.0, 1.0001, 2.0, 3.0])
+    assert orders == [0, 0, 1, 2, 1]
+    _, orders = _orders("quadratic", [0.0, 1.0, None, 3.0, 4.0, 5.0, 6.0])
+    assert orders == [0, 0, 0, 0, 0, 1, 2]
+
+
+def test_quadratic_guess_saves_iterations_and_keeps_the_answer():
+    """On the moving Gaussian (whose potential is not polynomial in t) the quadratic
+    guess's error is third order in the step: at least one iteration fewer than the
+    linear one once three solves are known, and the same answer to kappa(A) rtol."""
+    times = [0.0, 1.0, 2.0, 3.0, 4.0]
+    extr, _, _ = _sequence("extrapolated", times=times)
+    quad, _, phi_quad = _sequence("quadratic", times=times)
+    _, _, phi_exact = _sequence("previous", rtol=1e-12, times=times)
+    print("iterations extrapolated", extr, "quadratic", quad)
+    assert quad[:3] == extr[:3]
+    for a, b in zip(extr[3:], quad[3:]):
+        assert b <= a - 1
+    rel = np.linalg.norm(phi_quad[-1] - phi_exact[-1]) / np.linalg.norm(phi_exact[-1])
+    assert rel <= KAPPA * 1e-8
+
+
+def test_quadratic_warm_start_state_round_trips():
+    """The quadratic guess's two earlier solutions go into the state; a fresh solver
+    continues bit for bit.  A state without ``xprev2`` (an extrapolated run's) gives a
+    linear guess next, not a quadratic one through an unknown solution."""
+    g = single(16)
+    rho = [gaussian_density(_moved(g, STEP * i), SIGMA, MASS) for i in range(5)]
+    a = NestedPoisson([g], G=G, guess="quadratic")
+    for i in range(4):
+        a.solve([rho[i]], t=float(i))
+    state = a.warm_start_state()
+    assert set(state) == {"x_0", "xprev_0", "xprev2_0", "times_0"}
+    b = NestedPoisson([g], G=G, guess="quadratic")
+    b.restore_warm_start(state)
+    pa = a.solve([rho[4]], t=4.0)[0]
+    pb = b.solve([rho[4]], t=4.0)[0]
+    assert a.last_stats[0]["guess_order"] == b.last_stats[0]["guess_order"] == 2
+    np.testing.assert_array_equal(pa, pb)
+    c = NestedPoisson([g], G=G, guess="quadratic")
+    c.restore_warm_start({k: v for k, v in state.items() if k != "xprev2_0"})
+    c.solve([rho[4]], t=4.0)
+    assert c.last_stats[0]["guess_order"] == 1
+    for solver in (a, b, c):
+        solver.close()
+
+
 def test_unknown_guess_is_refused():
-    with pytest.raises(ValueError, match="previous | extrapolated"):
-        NestedPoisson([single(8)], G=G, guess="quadratic")
+    with pytest.raises(ValueError, match="previous | extrapolated | quadratic"):
+        NestedPoisson([single(8)], G=G, guess="cubic")
