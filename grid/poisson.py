@@ -54,10 +54,13 @@ GUESSES = ("previous", "extrapolated", "quadratic")
 #: Largest extrapolation weight (t - t_n) / (t_n - t_{n-1}): beyond two intervals a
 #: linear extrapolation of the potential is no better founded than the last solution.
 MAX_EXTRAPOLATION = 2.0
-#: Largest |coefficient| of a quadratic guess; beyond it (nearly coincident earlier
-#: solves, whose differences would amplify their iteration errors) the guess is linear.
-#: Equal steps give (3, -3, 1) at one step ahead and (6, -8, 3) at two.
-MAX_GUESS_COEFFICIENT = 10.0
+#: Largest sum of |coefficients| of a quadratic guess sum_i c_i x_{n-i}.  The guess's
+#: residual carries sum_i c_i r_i of the earlier solves' residuals (each <= rtol ||b||),
+#: so this bound keeps that part within two V-cycles (~10x each) of the tolerance.
+#: Equal steps give 7 one step ahead; a step D after a short one h gives about 4 D / h
+#: (an output time clipped the last step), so the quadratic guess is kept up to
+#: D / h ~ 25 and the linear one (clipped at MAX_EXTRAPOLATION) used beyond.
+MAX_GUESS_SUM = 100.0
 #: Solutions kept per level for each guess (the last one included).
 _KEPT = {"previous": 1, "extrapolated": 2, "quadratic": 3}
 #: Coarsening stops once a level has at most this many cells (solved directly).
@@ -398,28 +401,29 @@ class LevelPoisson:
         """Put this solve's initial guess into ``x`` and shift the kept solutions
         (afterwards ``x_prev`` is x_n, ``x_prev2`` x_{n-1}).
 
-        Returns (w, order): w = (t - t_n) / (t_n - t_{n-1}), clipped to
-        [0, MAX_EXTRAPOLATION] (0 without the times), and the order of the guess in
-        time (0: the previous solution, 1: linear, 2: quadratic through t_n, t_{n-1},
-        t_{n-2}, evaluated at t_n + w (t_n - t_{n-1})).
+        Returns (w, order): w = (t - t_n) / (t_n - t_{n-1}) (0 without the times;
+        clipped to [0, MAX_EXTRAPOLATION] for a linear guess) and the order of the guess
+        in time (0: the previous solution, 1: linear, 2: quadratic through t_n, t_{n-1},
+        t_{n-2}, evaluated at t, used when its coefficients sum to at most
+        MAX_GUESS_SUM in magnitude).
         """
         if self.x_prev is None:
             return 0.0, 0
         t_older, t_prev, t_last = ([None] + self.times)[-3:]
         w = 0.0
         if t is not None and t_prev is not None and t_last is not None and t_last > t_prev:
-            w = min(max((t - t_last) / (t_last - t_prev), 0.0), MAX_EXTRAPOLATION)
+            w = max((t - t_last) / (t_last - t_prev), 0.0)
         if self.x_prev2 is not None:
             if w > 0.0 and t_older is not None and t_prev > t_older:
-                c = _lagrange_coefficients(t_last + w * (t_last - t_prev),
-                                           (t_last, t_prev, t_older))
-                if max(abs(v) for v in c) <= MAX_GUESS_COEFFICIENT:
+                c = _lagrange_coefficients(t, (t_last, t_prev, t_older))
+                if sum(abs(v) for v in c) <= MAX_GUESS_SUM:
                     # x_prev2 <- c0 x_n + c1 x_{n-1} + c2 x_{n-2}, then rotate the names
                     self.x_prev2.scale(c[2])
                     self.x_prev2.maxpy([c[0], c[1]], [self.x, self.x_prev])
                     self.x, self.x_prev, self.x_prev2 = self.x_prev2, self.x, self.x_prev
                     return w, 2
             self.x_prev.copy(self.x_prev2)
+        w = min(w, MAX_EXTRAPOLATION)
         # x_prev <- x_n + w (x_n - x_{n-1}), then swap: x = guess, x_prev = x_n
         self.x_prev.axpby(1.0 + w, -w, self.x)
         self.x.swap(self.x_prev)

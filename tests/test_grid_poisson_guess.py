@@ -22,7 +22,7 @@ from test_grid_poisson import MASS, SIGMA, single  # noqa: E402
 from bench.poisson import gaussian_density  # noqa: E402
 from cases.geometry import LevelGeometry  # noqa: E402
 from cases.units import G  # noqa: E402
-from grid.poisson import MAX_EXTRAPOLATION, NestedPoisson  # noqa: E402
+from grid.poisson import MAX_EXTRAPOLATION, MAX_GUESS_SUM, NestedPoisson  # noqa: E402
 
 CELLS = 32
 STEP = 0.01  # displacement per solve [cells]
@@ -112,9 +112,10 @@ def _orders(guess, times, rtol=1e-8):
 def test_quadratic_guess_is_exact_for_a_density_quadratic_in_time():
     """rho(t) = g0 + t g1 + t^2 g2 with fixed face potentials makes b, and so phi,
     quadratic in t (the faces are held fixed because the multipole expansion about the
-    centre of mass is not linear in rho).  After three solves to rtol 1e-12 at unequal times, the
-    quadratic guess for a fourth time has a residual sum_i |c_i| ||r_i|| <=
-    3 * MAX_GUESS_COEFFICIENT * 1e-12 ||b_i||, far below rtol 1e-9: no iteration is needed.
+    centre of mass is not linear in rho).  After three solves to rtol 1e-12 at unequal
+    times, the quadratic guess for a fourth time has a residual sum_i |c_i| ||r_i|| <=
+    MAX_GUESS_SUM * 1e-12 max ||b_i|| (||b_i|| <= ||b||: the density grows with t), far below
+    rtol 1e-9: no iteration is needed.
     The linear guess misses the t^2 term (a residual of order 1e-3 here) and iterates."""
     g = single(CELLS)
     parts = [gaussian_density(_moved(g, shift), SIGMA, MASS) for shift in (0.0, 0.5, -0.3)]
@@ -134,18 +135,22 @@ def test_quadratic_guess_is_exact_for_a_density_quadratic_in_time():
         results[guess] = (solver.last_stats[0]["iterations"], solver.last_stats[0]["guess_order"])
         solver.close()
     print("iterations, guess order", results)
+    assert MAX_GUESS_SUM * 1e-12 < 1e-9
     assert results["quadratic"] == (0, 2)
     assert results["extrapolated"][1] == 1 and results["extrapolated"][0] >= 1
 
 
 def test_quadratic_guess_falls_back_to_linear():
-    """Linear while only two timed solves are known, and when the earlier solves are so
-    close in time that the quadratic's coefficients would exceed MAX_GUESS_COEFFICIENT
-    (times 1, 1.0001, 2 extrapolated to 3: |c_2| ~ 2e4)."""
+    """Linear while only two timed solves are known, and when two earlier solves are so
+    close in time that the quadratic's coefficients would sum to more than MAX_GUESS_SUM
+    (times 0, 1, 1.0001 extrapolated to 2: c_0 ~ 2e4; 1, 1.0001, 2 to 3: c_2 ~ 2e4); a
+    step 20 times the one before keeps the quadratic (sum 83)."""
     _, orders = _orders("quadratic", [0.0, 1.0, 2.0, 3.0, 4.0])
     assert orders == [0, 0, 1, 2, 2]
     _, orders = _orders("quadratic", [0.0, 1.0, 1.0001, 2.0, 3.0])
-    assert orders == [0, 0, 1, 2, 1]
+    assert orders == [0, 0, 1, 1, 1]
+    _, orders = _orders("quadratic", [0.0, 1.0, 2.0, 2.05, 3.05])
+    assert orders == [0, 0, 1, 2, 2]
     _, orders = _orders("quadratic", [0.0, 1.0, None, 3.0, 4.0, 5.0, 6.0])
     assert orders == [0, 0, 0, 0, 0, 1, 2]
 
