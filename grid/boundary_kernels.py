@@ -156,9 +156,36 @@ def _interpolate(parent, u0, u1, u2, stagger):
     return v
 
 
+@njit(cache=True, error_model="numpy")
+def _child_axis_map(n, ng, corner, ratio, staggered, ghost_lower_face):
+    """Per child index along one axis: the parent index it lies in, its offset (cell
+    offset from the parent centre, or the weight w of the next parent face when
+    ``staggered``) and whether it is a ghost along this axis (outside the active cells,
+    or the lower boundary face of a staggered field)."""
+    index = np.empty(n, np.int64)
+    offset = np.empty(n)
+    ghost = np.empty(n, np.bool_)
+    inv = 1.0 / ratio
+    na = n - 2 * ng
+    for c in range(n):
+        u = corner + ((c - ng) + (0.0 if staggered else 0.5)) * inv
+        i = math.floor(u)
+        index[c] = i
+        offset[c] = u - i if staggered else u - i - 0.5
+        ghost[c] = not (ng <= c < ng + na) or (ghost_lower_face and c == ng)
+    return index, offset, ghost
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
     """Fill the child's ghosts (and its boundary faces) from the parent.
+
+    Each value is the parent cell's value plus its van Leer slopes times the child's
+    offsets along the cell-centred axes (:func:`_parent_value`), and along the stagger
+    axis the linear mix of the two parent faces around the child face.  The slopes of
+    the parent cells under the ghosts are computed once per parent cell (a parent cell
+    feeds ratio^2 to ratio^3 ghosts), so the values are those of the per-ghost
+    formula, bit for bit.
 
     Parameters
     ----------
@@ -173,29 +200,89 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
         Ghost layers of both arrays.
     """
     n0, n1, n2 = child.shape
-    na = np.array([n0 - 2 * ng, n1 - 2 * ng, n2 - 2 * ng])
-    inv = 1.0 / ratio
+    i0, o0, g0 = _child_axis_map(n0, ng, corner[0], ratio, stagger == 0, stagger == 0)
+    i1, o1, g1 = _child_axis_map(n1, ng, corner[1], ratio, stagger == 1, stagger == 1)
+    i2, o2, g2 = _child_axis_map(n2, ng, corner[2], ratio, stagger == 2, stagger == 2)
+    # the parent box the ghosts read (one more face along the stagger axis)
+    lo0, lo1, lo2 = i0[0], i1[0], i2[0]
+    m0 = i0[n0 - 1] - lo0 + 1 + (1 if stagger == 0 else 0)
+    m1 = i1[n1 - 1] - lo1 + 1 + (1 if stagger == 1 else 0)
+    m2 = i2[n2 - 1] - lo2 + 1 + (1 if stagger == 2 else 0)
+    # parent rows read by some ghost along each axis
+    need0 = np.zeros(m0, np.bool_)
+    need1 = np.zeros(m1, np.bool_)
+    need2 = np.zeros(m2, np.bool_)
+    for c in range(n0):
+        if g0[c]:
+            need0[i0[c] - lo0] = True
+            if stagger == 0:
+                need0[i0[c] - lo0 + 1] = True
+    for c in range(n1):
+        if g1[c]:
+            need1[i1[c] - lo1] = True
+            if stagger == 1:
+                need1[i1[c] - lo1 + 1] = True
+    for c in range(n2):
+        if g2[c]:
+            need2[i2[c] - lo2] = True
+            if stagger == 2:
+                need2[i2[c] - lo2 + 1] = True
+    # slopes along the cell-centred axes of the parent cells under the ghosts
+    slope = np.empty((3, m0, m1, m2))
+    for a in prange(m0):
+        ii = lo0 + a
+        for b in range(m1):
+            jj = lo1 + b
+            for c in range(m2):
+                if not (need0[a] or need1[b] or need2[c]):
+                    continue
+                kk = lo2 + c
+                q = parent[ii, jj, kk]
+                if stagger != 0:
+                    slope[0, a, b, c] = van_leer_slope(parent[ii - 1, jj, kk], q,
+                                                       parent[ii + 1, jj, kk])
+                if stagger != 1:
+                    slope[1, a, b, c] = van_leer_slope(parent[ii, jj - 1, kk], q,
+                                                       parent[ii, jj + 1, kk])
+                if stagger != 2:
+                    slope[2, a, b, c] = van_leer_slope(parent[ii, jj, kk - 1], q,
+                                                       parent[ii, jj, kk + 1])
+    e0 = 1 if stagger == 0 else 0
+    e1 = 1 if stagger == 1 else 0
+    e2 = 1 if stagger == 2 else 0
+    every_k = np.arange(n2)
+    ghost_k = every_k[g2]
     for i in prange(n0):
-        in_i = ng <= i < ng + na[0] and not (stagger == 0 and i == ng)
-        u0 = corner[0] + ((i - ng) + (0.0 if stagger == 0 else 0.5)) * inv
+        a = i0[i] - lo0
         for j in range(n1):
-            in_j = ng <= j < ng + na[1] and not (stagger == 1 and j == ng)
-            u1 = corner[1] + ((j - ng) + (0.0 if stagger == 1 else 0.5)) * inv
-            if in_i and in_j:
-                # only the z-ghosts (and the lower z boundary face) of this column
-                k_low = ng + 1 if stagger == 2 else ng
-                k = 0
-                while k < n2:
-                    if k == k_low:
-                        k = ng + na[2]  # jump over the active cells
-                        continue
-                    u2 = corner[2] + ((k - ng) + (0.0 if stagger == 2 else 0.5)) * inv
-                    child[i, j, k] = _interpolate(parent, u0, u1, u2, stagger)
-                    k += 1
-            else:
-                for k in range(n2):
-                    u2 = corner[2] + ((k - ng) + (0.0 if stagger == 2 else 0.5)) * inv
-                    child[i, j, k] = _interpolate(parent, u0, u1, u2, stagger)
+            b = i1[j] - lo1
+            # a column of active cells along x and y has only its z-ghosts to fill
+            ks = ghost_k if not g0[i] and not g1[j] else every_k
+            for k in ks:
+                c = i2[k] - lo2
+                v = _cached_value(parent, slope, lo0, lo1, lo2, a, b, c,
+                                  o0[i], o1[j], o2[k], stagger)
+                if stagger >= 0:
+                    w = o0[i] if stagger == 0 else (o1[j] if stagger == 1 else o2[k])
+                    if w > 0.0:
+                        v2 = _cached_value(parent, slope, lo0, lo1, lo2, a + e0, b + e1,
+                                           c + e2, o0[i], o1[j], o2[k], stagger)
+                        v = (1.0 - w) * v + w * v2
+                child[i, j, k] = v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cached_value(parent, slope, lo0, lo1, lo2, a, b, c, ox, oy, oz, stagger):
+    """:func:`_parent_value` of parent cell (lo0 + a, lo1 + b, lo2 + c) from its
+    precomputed slopes (the stagger axis has none: its offset is a face weight)."""
+    v = parent[lo0 + a, lo1 + b, lo2 + c]
+    if stagger != 0 and ox != 0.0:
+        v += ox * slope[0, a, b, c]
+    if stagger != 1 and oy != 0.0:
+        v += oy * slope[1, a, b, c]
+    if stagger != 2 and oz != 0.0:
+        v += oz * slope[2, a, b, c]
+    return v
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -8,6 +8,8 @@ the bound 1e-8 leaves 100x for that growth.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -17,6 +19,7 @@ from cases.spec import load_case
 from grid import boundary_kernels as bk
 from grid.levels import ScratchPool, level_from_arrays
 from grid.simulation import GridSimulation
+from grid.transport_kernels import van_leer_slope
 
 SMALL = ["grid.base_cells=16", "grid.levels=2", "grid.sub_nx=16", "grid.sub_ny=16",
          "grid.sub_nz=16", "grid.heating=false"]
@@ -91,6 +94,60 @@ def test_linear_field_prolongs_exactly():
                 pos[stag] = pos[stag] - 0.5 * geo.dx
             x, y, z = np.meshgrid(*pos, indexing="ij")
             assert np.allclose(arr[ghost], field(x, y, z)[ghost], rtol=1e-12, atol=1e-9)
+
+
+def _prolonged_value(parent, u, stagger):
+    """One ghost from its definition: the parent value plus van Leer slope times offset
+    along each cell-centred axis; along the stagger axis the linear mix of the two
+    parent faces around the child face (weight of the upper one: the fractional part of
+    the face coordinate, skipped when 0)."""
+    idx = [math.floor(x) for x in u]
+    off = [0.0 if a == stagger else u[a] - idx[a] - 0.5 for a in range(3)]
+
+    def value(p):
+        q = parent[tuple(p)]
+        v = q
+        for a in range(3):
+            if off[a] != 0.0:
+                lo, hi = list(p), list(p)
+                lo[a] -= 1
+                hi[a] += 1
+                v += off[a] * van_leer_slope(parent[tuple(lo)], q, parent[tuple(hi)])
+        return v
+
+    v = value(idx)
+    if stagger >= 0:
+        w = u[stagger] - idx[stagger]
+        if w > 0.0:
+            nxt = list(idx)
+            nxt[stagger] += 1
+            v = (1.0 - w) * v + w * value(nxt)
+    return v
+
+
+@pytest.mark.parametrize("ratio, corner", [(2, (5.0, 4.5, 3.0)), (4, (3.25, 3.0, 3.5))])
+@pytest.mark.parametrize("stagger", [-1, 0, 1, 2])
+def test_prolonged_ghosts_are_the_per_ghost_formula_bit_for_bit(ratio, corner, stagger):
+    """Every ghost (and the lower boundary face of a staggered field) equals the formula
+    evaluated ghost by ghost, exactly: the kernel shares each parent cell's slopes between
+    the ghosts it feeds, which must not change a bit.  Random parent values exercise the
+    limiter's extrema and both signs of every slope; the active cells are left alone."""
+    rng = np.random.default_rng(7 + ratio + stagger)
+    ng = 3
+    child = rng.random((2 * ng + 8, 2 * ng + 12, 2 * ng + 4))
+    before = child.copy()
+    span = [int(np.ceil(n / ratio)) + 2 * ng + 4 for n in child.shape]
+    parent = rng.random(span)
+    bk.prolong_ghosts(parent, child, stagger, ratio, np.asarray(corner), ng)
+    for i, j, k in np.ndindex(child.shape):
+        ghost = not all(ng <= c < n - ng for c, n in zip((i, j, k), child.shape))
+        ghost = ghost or (stagger >= 0 and (i, j, k)[stagger] == ng)
+        if not ghost:
+            assert child[i, j, k] == before[i, j, k]
+            continue
+        u = [corner[a] + ((c - ng) + (0.0 if a == stagger else 0.5)) / ratio
+             for a, c in enumerate((i, j, k))]
+        assert child[i, j, k] == _prolonged_value(parent, u, stagger), (i, j, k)
 
 
 def _pulse(x, y, z, r0=5e16):
