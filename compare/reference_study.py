@@ -213,7 +213,7 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
     methods = methods_of(runs)
     style = method_styles(methods)
     for ax, q in zip(axes.ravel(), qs):
-        for solver in methods:
+        for side, solver in enumerate(methods):
             # the reference of a method's runs is the next method's extrapolation (registry
             # order), so that it holds none of the runs it measures
             others = [m for m in methods if m != solver and m in est[q]]
@@ -234,8 +234,12 @@ def plot_against_reference(runs: list[Run], cpu_s: dict[str, float | None],
             st = style[solver]
             ax.errorbar(x, y, yerr=other.uncertainty, color=st["color"], marker=st["marker"],
                         lw=1, capsize=3, label=f"{solver} vs {other.method} extrapolation")
-            for xi, yi, lab in pts:
-                ax.annotate(lab, (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            # labels above the points of the first method and below those of the next,
+            # alternating in height: the methods' points often share a value (counts)
+            for i, (xi, yi, lab) in enumerate(pts):
+                dy = (3 + 7 * (i % 2)) * (1 if side % 2 == 0 else -1)
+                ax.annotate(lab, (xi, yi), fontsize=6, xytext=(3, dy), textcoords="offset points",
+                            va="bottom" if dy > 0 else "top")
         ax.set_xscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_title(f"|{q} - ref| [{unit(q)}]", fontsize=8)
