@@ -151,7 +151,7 @@ class Grid:
     poisson_rtol: float = _f(1e-8, "", "relative residual ||b - A phi|| / ||b|| of each "
                              "Poisson solve with poisson_tolerance = fixed (the first solve "
                              "with truncation)", min=1e-14, max=1e-2)
-    poisson_guess: str = _f("extrapolated", "", "initial guess of each Poisson solve: "
+    poisson_guess: str = _f("quadratic", "", "initial guess of each Poisson solve: "
                             "previous (the last potential) | extrapolated (the last two, "
                             "linearly in time) | quadratic (the last three, quadratically "
                             "in time; docs/poisson.md)", kind=str,

@@ -36,8 +36,8 @@ def _run(monkeypatch, distributed: bool, extra=()):
 
 
 @pytest.mark.parametrize("extra", [["grid.time_scheme=zeus"], ["grid.time_scheme=second_order"],
-                                   ["grid.poisson_guess=quadratic"]],
-                         ids=["zeus", "second_order", "quadratic-guess"])
+                                   ["grid.poisson_guess=extrapolated"]],
+                         ids=["zeus", "second_order", "extrapolated-guess"])
 def test_distributed_path_is_the_single_rank_step(monkeypatch, extra):
     one, d1, s1 = _run(monkeypatch, False, extra)
     dist, d2, s2 = _run(monkeypatch, True, extra)

@@ -118,14 +118,14 @@ def test_parse_override_reads_toml_values():
 
 
 def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
-    """grid.poisson_guess defaults to extrapolated for new runs; a run.toml written before
+    """grid.poisson_guess defaults to quadratic for new runs; a run.toml written before
     the key existed (which does not name it) describes a run with the previous potential
     as guess, so a stored spec without the key reads as "previous"; one that names it
     keeps its value."""
     from cases.spec import stored_spec_from_dict
 
     spec = load_case("bb93")
-    assert spec.grid.poisson_guess == "extrapolated"
+    assert spec.grid.poisson_guess == "quadratic"
     old = spec.to_dict()
     del old["grid"]["poisson_guess"]
     assert stored_spec_from_dict(old).grid.poisson_guess == "previous"
