@@ -356,6 +356,12 @@ class LevelPoisson:
             opts.setValue(galerkin, "both")
         try:
             ksp.setFromOptions()
+            if n_levels > 1:
+                # the level solvers were configured above; read their options again so
+                # that the user's (-grav_mg_levels_*, -grav_mg_coarse_*) override them
+                for petsc_level in range(1, n_levels):
+                    pc.getMGSmoother(petsc_level).setFromOptions()
+                pc.getMGCoarseSolve().setFromOptions()
         finally:
             if added:
                 opts.delValue(galerkin)

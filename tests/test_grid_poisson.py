@@ -515,6 +515,28 @@ def test_options_pass_through_with_prefix():
     solver.close()
 
 
+def test_level_options_reach_the_smoothers_and_the_coarse_solve():
+    """Options of the multigrid levels (``-mg_levels_*``, ``-mg_coarse_*``, under the
+    solver's prefix) override the smoother and coarse solve this code configures; without
+    them the levels keep one Richardson/SOR application and LU."""
+    g = single(32)
+
+    def levels(options):
+        solver = NestedPoisson([g], G=G, options=options)
+        solver.solve([gaussian(g)])
+        pc = solver.levels[0].ksp.getPC()
+        smoother = pc.getMGSmoother(1)
+        out = (smoother.getPC().getType(), smoother.getTolerances()[3],
+               pc.getMGCoarseSolve().getPC().getType(), solver.last_stats[0]["iterations"])
+        solver.close()
+        return out
+
+    assert levels(None)[:3] == ("sor", 1, "lu")
+    assert levels("-mg_levels_ksp_max_it 3 -mg_coarse_pc_type svd")[1:3] == (3, "svd")
+    jacobi = levels("-mg_levels_pc_type jacobi")
+    assert jacobi[0] == "jacobi" and jacobi[3] > levels(None)[3]  # a weaker smoother
+
+
 def test_divergence_raises():
     g = single(32)
     solver = NestedPoisson([g], G=G, options="-ksp_max_it 1 -ksp_error_if_not_converged 0")
