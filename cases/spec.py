@@ -148,9 +148,9 @@ class Grid:
     poisson_tolerance: str = _f("fixed", "", "fixed (grid.poisson_rtol) | truncation (a tenth "
                                 "of the level's truncation error, docs/poisson.md)", kind=str,
                                 choices=("fixed", "truncation"))
-    poisson_rtol: float = _f(1e-8, "", "relative residual ||b - A phi|| / ||b|| of each "
+    poisson_rtol: float = _f(1e-6, "", "relative residual ||b - A phi|| / ||b|| of each "
                              "Poisson solve with poisson_tolerance = fixed (the first solve "
-                             "with truncation)", min=1e-14, max=1e-2)
+                             "with truncation; docs/poisson.md)", min=1e-14, max=1e-2)
     poisson_guess: str = _f("quadratic", "", "initial guess of each Poisson solve: "
                             "previous (the last potential) | extrapolated (the last two, "
                             "linearly in time) | quadratic (the last three, quadratically "
@@ -412,7 +412,8 @@ def spec_from_dict(data: dict[str, Any], source: str = "<dict>") -> CaseSpec:
 #: key) -> the value that describes a stored spec that does not name the key, i.e. what
 #: the code did before the key existed.  A run.toml names every key of its time, so only
 #: folders older than a key lack it.
-STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previous"}
+STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previous",
+                                               ("grid", "poisson_rtol"): 1e-8}
 
 
 def stored_spec_from_dict(data: dict[str, Any], source: str = "<stored>") -> CaseSpec:

@@ -5,18 +5,19 @@ on one rank and on two; every series row of the two runs must agree to round-off
 run checkpointed on two ranks must resume on one.  The box exchange between ranks must
 move the held values exactly (tests/mpi_box_exchange.py).
 
-Bound (RTOL = 1e-6 on rho_max, rho_cen, mass and the energies; the last time step
-is not compared, being clipped to the output time, a difference of nearly equal times): the
-hydrodynamics of the two runs is the same arithmetic on the same cell values (checked bit
-for bit in tests/test_grid_distributed.py); the mass and energy sums add their per-rank
-parts in another order (1e-16).  The Poisson solve differs: on two ranks the SOR smoother
-of the multigrid V-cycle is rank-local and the coarsest level is solved redundantly, so
-CG takes other iterates to the same stopping test, a relative residual of rtol = 1e-8
-(grid.poisson.RTOL).  The relative error of the potential is at most kappa * rtol, kappa
-the condition number of the 7-point operator, about (2 n / pi)^2 = 100 on these 16-cell
-levels: 1e-6.  Over these few steps a potential error changes the velocities by dt times
-its gradient and the densities by less (the acceleration limit of grid.timestep keeps
-dt^2 |grad phi| / dx below 1), so 1e-6 bounds the series too.
+Bound (RTOL = 1e-6 on rho_max, rho_cen, mass and the energies; the last time step is not
+compared, being clipped to the output time, a difference of nearly equal times): the
+hydrodynamics of the two runs is the same arithmetic on the same cell values (checked
+bit for bit in tests/test_grid_distributed.py); the mass and energy sums add their
+per-rank parts in another order (1e-16). The Poisson solve differs: on two ranks the SOR
+smoother of the multigrid V-cycle is rank-local and the coarsest level is solved
+redundantly, so CG takes other iterates to the same stopping test, a relative residual
+of rtol = 1e-8 (set for these runs; the case default is looser). The relative error of
+the potential is at most kappa * rtol, kappa the condition number of the 7-point
+operator, about (2 n / pi)^2 = 100 on these 16-cell levels: 1e-6. Over these few steps a
+potential error changes the velocities by dt times its gradient and the densities by
+less (the acceleration limit of grid.timestep keeps dt^2 |grad phi| / dx below 1), so
+1e-6 bounds the series too.
 
 The test starts ``mpiexec`` itself; it is skipped only when there is no ``mpiexec`` or
 MPI cannot start two processes here (it fails when petsc4py was built without MPI,
@@ -39,7 +40,8 @@ import xarray as xr
 RTOL = 1e-6
 SETTINGS = ["grid.base_cells=16", "grid.levels=2", "grid.sub_nx=16", "grid.sub_ny=16",
             "grid.sub_nz=8", "grid.mirror_z=true", "output.every=0.01",
-            "output.snapshot_every=0.01", "output.checkpoint_every_tff=0.01"]
+            "output.snapshot_every=0.01", "output.checkpoint_every_tff=0.01",
+            "grid.poisson_rtol=1e-8"]  # the tolerance the bound below is derived from
 COMPARED = ("rho_max", "rho_cen", "mass", "e_kin", "e_grav", "e_therm")
 #: Face velocities of the snapshots: a potential error of 1e-6 |phi| that varies from
 #: cell to cell has a gradient up to 2e-6 |phi| / dx, while |v| ~ t |grad phi| ~

@@ -130,6 +130,10 @@ def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
     del old["grid"]["poisson_guess"]
     assert stored_spec_from_dict(old).grid.poisson_guess == "previous"
     assert "poisson_guess" not in old["grid"]  # the caller's dict is not changed
+    old_rtol = spec.to_dict()
+    del old_rtol["grid"]["poisson_rtol"]  # before the key: the fixed 1e-8 of grid.poisson
+    assert stored_spec_from_dict(old_rtol).grid.poisson_rtol == 1e-8
+    assert spec.grid.poisson_rtol == 1e-6
     named = load_case("bb93", ["grid.poisson_guess=extrapolated"]).to_dict()
     assert stored_spec_from_dict(named).grid.poisson_guess == "extrapolated"
 
