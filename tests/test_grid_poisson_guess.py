@@ -75,20 +75,28 @@ def test_a_solve_without_its_time_restarts_the_chain():
     assert w == [0.0, 0.0, 0.0, 0.0, 0.0]
 
 
+def _checkpointed_pair(guess, solves):
+    """A solver after ``solves`` timed solves of the moving Gaussian, and a fresh one given
+    its warm-start state; both then solve the next density.  Returns the two solvers, the
+    state, the densities and the two next potentials."""
+    g = single(16)
+    rho = [gaussian_density(_moved(g, STEP * i), SIGMA, MASS) for i in range(solves + 1)]
+    a = NestedPoisson([g], G=G, guess=guess)
+    for i in range(solves):
+        a.solve([rho[i]], t=float(i))
+    state = a.warm_start_state()
+    b = NestedPoisson([g], G=G, guess=guess)
+    b.restore_warm_start(state)
+    pa = a.solve([rho[solves]], t=float(solves))[0]
+    pb = b.solve([rho[solves]], t=float(solves))[0]
+    return a, b, state, rho, pa, pb
+
+
 def test_warm_start_state_round_trips():
     """A checkpointed solver continues with the same guesses: restoring the state into a
     fresh solver gives the same next solution bit for bit."""
-    g = single(16)
-    rho = [gaussian_density(_moved(g, STEP * i), SIGMA, MASS) for i in range(4)]
-    a = NestedPoisson([g], G=G, guess="extrapolated")
-    for i in range(3):
-        a.solve([rho[i]], t=float(i))
-    state = a.warm_start_state()
+    a, b, state, _, pa, pb = _checkpointed_pair("extrapolated", 3)
     assert set(state) == {"x_0", "xprev_0", "times_0"}
-    b = NestedPoisson([g], G=G, guess="extrapolated")
-    b.restore_warm_start(state)
-    pa = a.solve([rho[3]], t=3.0)[0]
-    pb = b.solve([rho[3]], t=3.0)[0]
     assert a.last_stats[0]["guess_weight"] == b.last_stats[0]["guess_weight"] == 1.0
     np.testing.assert_array_equal(pa, pb)
     a.close()
@@ -175,20 +183,11 @@ def test_quadratic_warm_start_state_round_trips():
     """The quadratic guess's two earlier solutions go into the state; a fresh solver
     continues bit for bit.  A state without ``xprev2`` (an extrapolated run's) gives a
     linear guess next, not a quadratic one through an unknown solution."""
-    g = single(16)
-    rho = [gaussian_density(_moved(g, STEP * i), SIGMA, MASS) for i in range(5)]
-    a = NestedPoisson([g], G=G, guess="quadratic")
-    for i in range(4):
-        a.solve([rho[i]], t=float(i))
-    state = a.warm_start_state()
+    a, b, state, rho, pa, pb = _checkpointed_pair("quadratic", 4)
     assert set(state) == {"x_0", "xprev_0", "xprev2_0", "times_0"}
-    b = NestedPoisson([g], G=G, guess="quadratic")
-    b.restore_warm_start(state)
-    pa = a.solve([rho[4]], t=4.0)[0]
-    pb = b.solve([rho[4]], t=4.0)[0]
     assert a.last_stats[0]["guess_order"] == b.last_stats[0]["guess_order"] == 2
     np.testing.assert_array_equal(pa, pb)
-    c = NestedPoisson([g], G=G, guess="quadratic")
+    c = NestedPoisson([single(16)], G=G, guess="quadratic")
     c.restore_warm_start({k: v for k, v in state.items() if k != "xprev2_0"})
     c.solve([rho[4]], t=4.0)
     assert c.last_stats[0]["guess_order"] == 1
