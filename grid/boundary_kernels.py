@@ -115,49 +115,8 @@ def _fill_layers(a, dst, ddir, src, sdir, count, mode):
                     a[d, j, k] = 0.0
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _parent_value(parent, ii, jj, kk, ox, oy, oz):
-    """parent[ii, jj, kk] plus the limited slopes times the offsets (ox, oy, oz) [cells]."""
-    q = parent[ii, jj, kk]
-    v = q
-    if ox != 0.0:
-        v += ox * van_leer_slope(parent[ii - 1, jj, kk], q, parent[ii + 1, jj, kk])
-    if oy != 0.0:
-        v += oy * van_leer_slope(parent[ii, jj - 1, kk], q, parent[ii, jj + 1, kk])
-    if oz != 0.0:
-        v += oz * van_leer_slope(parent[ii, jj, kk - 1], q, parent[ii, jj, kk + 1])
-    return v
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _interpolate(parent, u0, u1, u2, stagger):
-    """Monotone interpolation of ``parent`` at parent cell coordinates (u0, u1, u2)."""
-    i0 = math.floor(u0)
-    i1 = math.floor(u1)
-    i2 = math.floor(u2)
-    o0 = 0.0 if stagger == 0 else u0 - i0 - 0.5
-    o1 = 0.0 if stagger == 1 else u1 - i1 - 0.5
-    o2 = 0.0 if stagger == 2 else u2 - i2 - 0.5
-    v = _parent_value(parent, i0, i1, i2, o0, o1, o2)
-    if stagger < 0:
-        return v
-    if stagger == 0:
-        w = u0 - i0
-        e0, e1, e2 = 1, 0, 0
-    elif stagger == 1:
-        w = u1 - i1
-        e0, e1, e2 = 0, 1, 0
-    else:
-        w = u2 - i2
-        e0, e1, e2 = 0, 0, 1
-    if w > 0.0:
-        v2 = _parent_value(parent, i0 + e0, i1 + e1, i2 + e2, o0, o1, o2)
-        v = (1.0 - w) * v + w * v2
-    return v
-
-
 @njit(cache=True, error_model="numpy")
-def _child_axis_map(n, ng, corner, ratio, staggered, ghost_lower_face):
+def _child_axis_map(n, ng, corner, ratio, staggered):
     """Per child index along one axis: the parent index it lies in, its offset (cell
     offset from the parent centre, or the weight w of the next parent face when
     ``staggered``) and whether it is a ghost along this axis (outside the active cells,
@@ -172,8 +131,21 @@ def _child_axis_map(n, ng, corner, ratio, staggered, ghost_lower_face):
         i = math.floor(u)
         index[c] = i
         offset[c] = u - i if staggered else u - i - 0.5
-        ghost[c] = not (ng <= c < ng + na) or (ghost_lower_face and c == ng)
+        ghost[c] = not (ng <= c < ng + na) or (staggered and c == ng)
     return index, offset, ghost
+
+
+@njit(cache=True, error_model="numpy")
+def _rows_read(index, ghost, lo, m, staggered):
+    """(m,) flags of the parent rows along one axis that some ghost reads: its own, and
+    along the stagger axis also the next face."""
+    need = np.zeros(m, np.bool_)
+    for c in range(index.size):
+        if ghost[c]:
+            need[index[c] - lo] = True
+            if staggered:
+                need[index[c] - lo + 1] = True
+    return need
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -181,8 +153,9 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
     """Fill the child's ghosts (and its boundary faces) from the parent.
 
     Each value is the parent cell's value plus its van Leer slopes times the child's
-    offsets along the cell-centred axes (:func:`_parent_value`), and along the stagger
-    axis the linear mix of the two parent faces around the child face.  The slopes of
+    offsets along the cell-centred axes, and along the stagger axis the linear mix of the
+    two parent faces around the child face (weight of the upper one: the fractional part
+    of the face coordinate, skipped when 0).  The slopes of
     the parent cells under the ghosts are computed once per parent cell (a parent cell
     feeds ratio^2 to ratio^3 ghosts), so the values are those of the per-ghost
     formula, bit for bit.
@@ -200,33 +173,17 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
         Ghost layers of both arrays.
     """
     n0, n1, n2 = child.shape
-    i0, o0, g0 = _child_axis_map(n0, ng, corner[0], ratio, stagger == 0, stagger == 0)
-    i1, o1, g1 = _child_axis_map(n1, ng, corner[1], ratio, stagger == 1, stagger == 1)
-    i2, o2, g2 = _child_axis_map(n2, ng, corner[2], ratio, stagger == 2, stagger == 2)
+    i0, o0, g0 = _child_axis_map(n0, ng, corner[0], ratio, stagger == 0)
+    i1, o1, g1 = _child_axis_map(n1, ng, corner[1], ratio, stagger == 1)
+    i2, o2, g2 = _child_axis_map(n2, ng, corner[2], ratio, stagger == 2)
     # the parent box the ghosts read (one more face along the stagger axis)
     lo0, lo1, lo2 = i0[0], i1[0], i2[0]
     m0 = i0[n0 - 1] - lo0 + 1 + (1 if stagger == 0 else 0)
     m1 = i1[n1 - 1] - lo1 + 1 + (1 if stagger == 1 else 0)
     m2 = i2[n2 - 1] - lo2 + 1 + (1 if stagger == 2 else 0)
-    # parent rows read by some ghost along each axis
-    need0 = np.zeros(m0, np.bool_)
-    need1 = np.zeros(m1, np.bool_)
-    need2 = np.zeros(m2, np.bool_)
-    for c in range(n0):
-        if g0[c]:
-            need0[i0[c] - lo0] = True
-            if stagger == 0:
-                need0[i0[c] - lo0 + 1] = True
-    for c in range(n1):
-        if g1[c]:
-            need1[i1[c] - lo1] = True
-            if stagger == 1:
-                need1[i1[c] - lo1 + 1] = True
-    for c in range(n2):
-        if g2[c]:
-            need2[i2[c] - lo2] = True
-            if stagger == 2:
-                need2[i2[c] - lo2 + 1] = True
+    need0 = _rows_read(i0, g0, lo0, m0, stagger == 0)
+    need1 = _rows_read(i1, g1, lo1, m1, stagger == 1)
+    need2 = _rows_read(i2, g2, lo2, m2, stagger == 2)
     # slopes along the cell-centred axes of the parent cells under the ghosts
     slope = np.empty((3, m0, m1, m2))
     for a in prange(m0):
@@ -273,8 +230,9 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _cached_value(parent, slope, lo0, lo1, lo2, a, b, c, ox, oy, oz, stagger):
-    """:func:`_parent_value` of parent cell (lo0 + a, lo1 + b, lo2 + c) from its
-    precomputed slopes (the stagger axis has none: its offset is a face weight)."""
+    """Parent cell (lo0 + a, lo1 + b, lo2 + c) plus its precomputed van Leer slopes times
+    the offsets (ox, oy, oz) [cells] (the stagger axis has none: its offset is a face
+    weight)."""
     v = parent[lo0 + a, lo1 + b, lo2 + c]
     if stagger != 0 and ox != 0.0:
         v += ox * slope[0, a, b, c]
