@@ -289,9 +289,8 @@ class LevelPoisson:
         kept = _KEPT[guess]
         self.x_prev = self.da.createGlobalVec() if kept >= 2 else None
         self.x_prev2 = self.da.createGlobalVec() if kept >= 3 else None
-        #: times [s] of the last solves, oldest first (None: unknown); two entries, three
-        #: with the quadratic guess
-        self.times: list[float | None] = [None] * max(kept, 2)
+        #: times [s] of the kept solutions' solves, oldest first (None: unknown)
+        self.times: list[float | None] = [None] * kept
         self.setup_seconds = 0.0
         self._set_up = False
         #: several ranks: potentials are returned whole on every rank (:meth:`whole`)

@@ -33,17 +33,19 @@ def _moved(g, cells):
     return LevelGeometry(0, g.dx, (g.origin[0] - cells * g.dx,) + g.origin[1:], g.shape, 1)
 
 
-def _sequence(guess, rtol=1e-8, times=None, n=5):
+def _sequence(guess, rtol=1e-8, times=None, n=5, stat="guess_weight"):
+    """Iterations, the statistic ``stat`` and the potentials of n solves of a Gaussian
+    moving STEP cells per solve (at ``times``)."""
     g = single(CELLS)
     solver = NestedPoisson([g], G=G, rtol=rtol, guess=guess)
-    its, weights, phis = [], [], []
+    its, values, phis = [], [], []
     for i in range(n):
         t = None if times is None else times[i]
         phis.append(solver.solve([gaussian_density(_moved(g, STEP * i), SIGMA, MASS)], t=t)[0])
         its.append(solver.last_stats[0]["iterations"])
-        weights.append(solver.last_stats[0]["guess_weight"])
+        values.append(solver.last_stats[0][stat])
     solver.close()
-    return its, weights, phis
+    return its, values, phis
 
 
 def test_extrapolated_guess_saves_iterations_and_keeps_the_answer():
@@ -103,18 +105,9 @@ def test_warm_start_state_round_trips():
     b.close()
 
 
-def _orders(guess, times, rtol=1e-8):
-    """Iterations and guess orders of solves of a Gaussian moving 1% of a cell per solve
-    at the given times."""
-    g = single(16)
-    solver = NestedPoisson([g], G=G, rtol=rtol, guess=guess)
-    its, orders = [], []
-    for i, t in enumerate(times):
-        solver.solve([gaussian_density(_moved(g, STEP * i), SIGMA, MASS)], t=t)
-        its.append(solver.last_stats[0]["iterations"])
-        orders.append(solver.last_stats[0]["guess_order"])
-    solver.close()
-    return its, orders
+def _guess_orders(times):
+    """The guess order of each quadratic-guess solve at ``times``."""
+    return _sequence("quadratic", times=times, n=len(times), stat="guess_order")[1]
 
 
 def test_quadratic_guess_is_exact_for_a_density_quadratic_in_time():
@@ -153,13 +146,13 @@ def test_quadratic_guess_falls_back_to_linear():
     close in time that the quadratic's coefficients would sum to more than MAX_GUESS_SUM
     (times 0, 1, 1.0001 extrapolated to 2: c_0 ~ 2e4; 1, 1.0001, 2 to 3: c_2 ~ 2e4); a
     step 20 times the one before keeps the quadratic (sum 83)."""
-    _, orders = _orders("quadratic", [0.0, 1.0, 2.0, 3.0, 4.0])
+    orders = _guess_orders([0.0, 1.0, 2.0, 3.0, 4.0])
     assert orders == [0, 0, 1, 2, 2]
-    _, orders = _orders("quadratic", [0.0, 1.0, 1.0001, 2.0, 3.0])
+    orders = _guess_orders([0.0, 1.0, 1.0001, 2.0, 3.0])
     assert orders == [0, 0, 1, 1, 1]
-    _, orders = _orders("quadratic", [0.0, 1.0, 2.0, 2.05, 3.05])
+    orders = _guess_orders([0.0, 1.0, 2.0, 2.05, 3.05])
     assert orders == [0, 0, 1, 2, 2]
-    _, orders = _orders("quadratic", [0.0, 1.0, None, 3.0, 4.0, 5.0, 6.0])
+    orders = _guess_orders([0.0, 1.0, None, 3.0, 4.0, 5.0, 6.0])
     assert orders == [0, 0, 0, 0, 0, 1, 2]
 
 
