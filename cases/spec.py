@@ -156,6 +156,11 @@ class Grid:
                             "linearly in time) | quadratic (the last three, quadratically "
                             "in time; docs/poisson.md)", kind=str,
                             choices=("previous", "extrapolated", "quadratic"))
+    poisson_smoother: str = _f("ssor", "", "multigrid smoother of the Poisson solves: ssor "
+                               "(a forward and a backward Gauss-Seidel sweep before and "
+                               "after the coarse correction) | gauss-seidel (one forward "
+                               "sweep before, one backward after; docs/poisson.md)",
+                               kind=str, choices=("ssor", "gauss-seidel"))
 
 
 @dataclass(frozen=True)

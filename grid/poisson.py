@@ -5,7 +5,7 @@ the cell centres, solved by conjugate gradients preconditioned with geometric
 multigrid (PCMG) over a hierarchy of coarsened DMDAs: cell-centred trilinear
 prolongation, restriction its (scaled) transpose, the 7-point operator
 rediscretised on every coarse DMDA (Galerkin P^T A P when an axis cannot be
-halved), one SSOR sweep pair as smoother, LU on the coarsest level.  The base
+halved), Gauss-Seidel smoothing (SMOOTHERS), LU on the coarsest level.  The base
 level takes Dirichlet values from a multipole expansion of its mass
 (:mod:`grid.multipole`), each child level from its parent's potential.
 Everything is built once; each solve starts from the previous potential.
@@ -61,6 +61,11 @@ MAX_EXTRAPOLATION = 2.0
 #: (an output time clipped the last step), so the quadratic guess is kept up to
 #: D / h ~ 25 and the linear one (clipped at MAX_EXTRAPOLATION) used beyond.
 MAX_GUESS_SUM = 100.0
+#: Smoothers of the multigrid levels (``grid.poisson_smoother``): "ssor" applies one
+#: symmetric Gauss-Seidel sweep pair (forward then backward) before and after the
+#: coarse correction; "gauss-seidel" one forward sweep before it (from a zero guess) and
+#: one backward sweep after it.  Both keep the V-cycle symmetric, as CG needs.
+SMOOTHERS = ("ssor", "gauss-seidel")
 #: Solutions kept per level for each guess (the last one included).
 _KEPT = {"previous": 1, "extrapolated": 2, "quadratic": 3}
 #: Coarsening stops once a level has at most this many cells (solved directly).
@@ -217,6 +222,9 @@ class LevelPoisson:
         extrapolated linearly in time to the time of this solve (when the solve is
         given its time and two earlier timed solves exist; else the previous one), or
         the last three extrapolated quadratically (linearly while only two are known).
+    smoother : {"ssor", "gauss-seidel"}
+        Multigrid smoothing (SMOOTHERS); the prefixed ``mg_levels_*`` options of the
+        user override it (``mg_levels_up_*`` the post-smoother of "gauss-seidel").
 
     Notes
     -----
@@ -227,10 +235,14 @@ class LevelPoisson:
 
     def __init__(self, shape, codes, *, prefix: str = OPTIONS_PREFIX, rtol: float = RTOL,
                  comm=None, coarsest_cells: int = COARSEST_CELLS,
-                 coarse_operator: str | None = None, guess: str = "previous"):
+                 coarse_operator: str | None = None, guess: str = "previous",
+                 smoother: str = "ssor"):
         if guess not in GUESSES:
             raise ValueError(f"guess = {guess!r}: {' | '.join(GUESSES)}")
+        if smoother not in SMOOTHERS:
+            raise ValueError(f"smoother = {smoother!r}: {' | '.join(SMOOTHERS)}")
         self.guess = guess
+        self.smoother = smoother
         comm = PETSc.COMM_WORLD if comm is None else comm
         self.codes = np.asarray(codes, np.int64)
         self.periodic = bool(np.all(self.codes == PERIODIC))
@@ -334,10 +346,9 @@ class LevelPoisson:
                                  else pc.getMGSmoother(n_levels - 1 - lv))
                     level_ksp.setOperators(self._operators[lv])
             for petsc_level in range(1, n_levels):
+                # one Richardson step with SOR (omega = 1) before and after the coarse
+                # correction (the sweep directions of SMOOTHERS: below)
                 smoother = pc.getMGSmoother(petsc_level)
-                # One SSOR application (a forward and a backward Gauss-Seidel sweep)
-                # before and after the coarse correction: the V-cycle stays symmetric,
-                # as CG needs, and this was the fastest smoother measured.
                 smoother.setType(PETSc.KSP.Type.RICHARDSON)
                 smoother.getPC().setType(PETSc.PC.Type.SOR)
                 smoother.setTolerances(max_it=1)
@@ -345,25 +356,39 @@ class LevelPoisson:
             coarse.setType(PETSc.KSP.Type.PREONLY)
             coarse.getPC().setType(PETSc.PC.Type.SVD if self.periodic else
                                    direct or PETSc.PC.Type.LU)
-        # petsc4py has no PCMGSetGalerkin: the Galerkin default goes through the
-        # options database, only for the duration of setFromOptions.
+        # petsc4py has no PCMGSetGalerkin, PCMGSetDistinctSmoothUp or PCSORSetSymmetric:
+        # these defaults go through the options database, only for the duration of
+        # setFromOptions, and only where the user's options do not set them.
         opts = PETSc.Options()
-        galerkin = prefix + "pc_mg_galerkin"
-        added = (n_levels > 1 and self.coarse_operator == "galerkin"
-                 and not opts.hasName(galerkin))
-        if added:
-            opts.setValue(galerkin, "both")
+        defaults = {}
+        if n_levels > 1 and self.coarse_operator == "galerkin":
+            defaults[prefix + "pc_mg_galerkin"] = "both"
+        if n_levels > 1 and self.smoother == "gauss-seidel":
+            defaults[prefix + "pc_mg_distinct_smoothup"] = ""
+            if not any(opts.hasName(prefix + f"mg_levels_pc_sor_{kind}")
+                       for kind in ("symmetric", "forward", "backward", "local_symmetric",
+                                    "local_forward", "local_backward")):
+                defaults[prefix + "mg_levels_pc_sor_forward"] = ""
+                defaults[prefix + "mg_levels_up_pc_sor_backward"] = ""
+        added = [name for name in defaults if not opts.hasName(name)]
+        for name in added:
+            opts.setValue(name, defaults[name])
         try:
             ksp.setFromOptions()
             if n_levels > 1:
                 # the level solvers were configured above; read their options again so
                 # that the user's (-grav_mg_levels_*, -grav_mg_coarse_*) override them
+                # (distinct post-smoothers, prefix *_up_, too; asking for an up smoother
+                # otherwise would create a distinct one)
+                distinct = opts.getBool(prefix + "pc_mg_distinct_smoothup", False)
                 for petsc_level in range(1, n_levels):
                     pc.getMGSmoother(petsc_level).setFromOptions()
+                    if distinct:
+                        pc.getMGSmootherUp(petsc_level).setFromOptions()
                 pc.getMGCoarseSolve().setFromOptions()
         finally:
-            if added:
-                opts.delValue(galerkin)
+            for name in added:
+                opts.delValue(name)
         return ksp
 
     def whole(self, vec) -> np.ndarray:
@@ -565,6 +590,8 @@ class NestedPoisson:
     guess : {"previous", "extrapolated", "quadratic"}
         Initial guess of each level's solve (:class:`LevelPoisson`); "extrapolated"
         and "quadratic" need the solves' times (``t`` of :meth:`solve`).
+    smoother : {"ssor", "gauss-seidel"}
+        Multigrid smoother of every level (:class:`LevelPoisson`).
 
     Attributes
     ----------
@@ -586,7 +613,7 @@ class NestedPoisson:
     def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
                  mirror_z: bool | None = None, rtol: float = RTOL,
                  prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None,
-                 tolerance: str = "fixed", guess: str = "previous"):
+                 tolerance: str = "fixed", guess: str = "previous", smoother: str = "ssor"):
         if tolerance not in ("fixed", "truncation"):
             raise ValueError(f"tolerance = {tolerance!r}: fixed | truncation")
         self.tolerance = tolerance
@@ -609,7 +636,8 @@ class NestedPoisson:
         self._inserted = self._insert_options(_parse_options(options))
         try:
             self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
-                                        coarse_operator=coarse_operator, guess=guess)
+                                        coarse_operator=coarse_operator, guess=guess,
+                                        smoother=smoother)
                            for g in geometries]
         finally:
             # the KSPs read the options once, at set-up: remove them at once so that they

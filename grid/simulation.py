@@ -601,7 +601,8 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
         return None, None
     solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
                            tolerance=spec.grid.poisson_tolerance,
-                           rtol=spec.grid.poisson_rtol, guess=spec.grid.poisson_guess)
+                           rtol=spec.grid.poisson_rtol, guess=spec.grid.poisson_guess,
+                           smoother=spec.grid.poisson_smoother)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 

@@ -537,6 +537,71 @@ def test_level_options_reach_the_smoothers_and_the_coarse_solve():
     assert jacobi[0] == "jacobi" and jacobi[3] > levels(None)[3]  # a weaker smoother
 
 
+def _sor_types(solver) -> list[str]:
+    """The SOR sweep of every smoother of level 0's multigrid ('forward', 'backward',
+    'local_symmetric', ...), read from the KSP's view, in the order printed (each level's
+    pre-smoother, then its post-smoother when it has its own)."""
+    import tempfile
+
+    from petsc4py import PETSc
+
+    with tempfile.NamedTemporaryFile("r", suffix=".txt") as f:
+        viewer = PETSc.Viewer().createASCII(f.name)
+        solver.levels[0].ksp.view(viewer)
+        viewer.destroy()
+        text = open(f.name).read()
+    return [line.split("type =")[1].split(",")[0].strip()
+            for line in text.splitlines() if "type =" in line and "omega" in line]
+
+
+def _asymmetry(solver) -> float:
+    """|y.Mx - x.My| / (|x| |My|) of level 0's preconditioner M (one V-cycle) for two
+    random vectors: round-off for a symmetric V-cycle."""
+    lp = solver.levels[0]
+    pc = lp.ksp.getPC()
+    rng = np.random.default_rng(7)
+    x, y, mx, my = (lp.da.createGlobalVec() for _ in range(4))
+    x.getArray()[:] = rng.standard_normal(x.getLocalSize())
+    y.getArray()[:] = rng.standard_normal(y.getLocalSize())
+    pc.apply(x, mx)
+    pc.apply(y, my)
+    return abs(y.dot(mx) - x.dot(my)) / (x.norm() * my.norm())
+
+
+@pytest.mark.parametrize("smoother, sweeps", [
+    ("ssor", {"local_symmetric"}), ("gauss-seidel", {"forward", "backward"})])
+def test_smoothers_sweep_as_named_and_keep_the_v_cycle_symmetric(smoother, sweeps):
+    """grid.poisson_smoother: "ssor" sweeps symmetrically before and after the coarse
+    correction, "gauss-seidel" forward before and backward after (a post-smoother of its
+    own on each level).  Either V-cycle is a symmetric preconditioner, as CG needs:
+    y.Mx = x.My to round-off (bound 1e-12: ~1e2 operations of relative error 1e-16 per
+    entry; measured 4e-17 and 9e-18).  A forward sweep after the correction as well (the
+    ``mg_levels_up_*`` options of the user reach the post-smoother) breaks the symmetry
+    by far more (measured 1.4e-4; asserted > 1e-6).  Both converge to the same potential:
+    the difference is within kappa(A) rtol (kappa < 1e3 for 32^3, rtol 1e-10)."""
+    g = single(32)
+    solver = NestedPoisson([g], G=G, smoother=smoother, rtol=1e-10)
+    phi = solver.solve([gaussian(g)])[0]
+    types = _sor_types(solver)
+    asym = _asymmetry(solver)
+    solver.close()
+    assert set(types) == sweeps
+    if smoother == "gauss-seidel":
+        assert types[:2] == ["forward", "backward"]
+    assert asym < 1e-12
+    ref = NestedPoisson([g], G=G, rtol=1e-10)
+    phi_ref = ref.solve([gaussian(g)])[0]
+    ref.close()
+    assert rel_max_error(phi, phi_ref) < 1e3 * 1e-10
+    if smoother == "gauss-seidel":
+        skewed = NestedPoisson([g], G=G, smoother=smoother,
+                               options="-mg_levels_up_pc_sor_forward")
+        skewed.levels[0].ksp.setUp()  # (CG with it does not converge: nothing solved)
+        assert set(_sor_types(skewed)) == {"forward"}
+        assert _asymmetry(skewed) > 1e-6
+        skewed.close()
+
+
 def test_divergence_raises():
     g = single(32)
     solver = NestedPoisson([g], G=G, options="-ksp_max_it 1 -ksp_error_if_not_converged 0")
