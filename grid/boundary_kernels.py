@@ -32,6 +32,9 @@ BOUNDARY_KINDS = ("outflow", "reflect", "periodic")
 
 KIND_CODES = {kind: code for code, kind in enumerate(BOUNDARY_KINDS)}
 
+#: ``skip`` of :func:`prolong_ghosts` that prolongs every side
+NO_SKIP = np.zeros((3, 2), np.bool_)
+
 
 def fill_physical(arr: np.ndarray, axis: int, ng: int, side: str, kind: str,
                   staggered: bool) -> None:
@@ -116,23 +119,27 @@ def _fill_layers(a, dst, ddir, src, sdir, count, mode):
 
 
 @njit(cache=True, error_model="numpy")
-def _child_axis_map(n, ng, corner, ratio, staggered):
+def _child_axis_map(n, ng, corner, ratio, staggered, skip_lower, skip_upper):
     """Per child index along one axis: the parent index it lies in, its offset (cell
     offset from the parent centre, or the weight w of the next parent face when
-    ``staggered``) and whether it is a ghost along this axis (outside the active cells,
-    or the lower boundary face of a staggered field)."""
+    ``staggered``) and whether it is a ghost to fill along this axis (outside the active
+    cells, or the lower boundary face of a staggered field; not on a skipped side).
+    Also the range [first, stop) of indices outside the skipped sides."""
     index = np.empty(n, np.int64)
     offset = np.empty(n)
     ghost = np.empty(n, np.bool_)
     inv = 1.0 / ratio
     na = n - 2 * ng
+    first = (ng + 1 if staggered else ng) if skip_lower else 0
+    stop = ng + na if skip_upper else n
     for c in range(n):
         u = corner + ((c - ng) + (0.0 if staggered else 0.5)) * inv
         i = math.floor(u)
         index[c] = i
         offset[c] = u - i if staggered else u - i - 0.5
-        ghost[c] = not (ng <= c < ng + na) or (staggered and c == ng)
-    return index, offset, ghost
+        ghost[c] = (first <= c < stop
+                    and (not (ng <= c < ng + na) or (staggered and c == ng)))
+    return index, offset, ghost, first, stop
 
 
 @njit(cache=True, error_model="numpy")
@@ -149,8 +156,9 @@ def _rows_read(index, ghost, lo, m, staggered):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
-    """Fill the child's ghosts (and its boundary faces) from the parent.
+def prolong_ghosts(parent, child, stagger, ratio, corner, ng, skip):
+    """Fill the child's ghosts (and its boundary faces) from the parent, except on the
+    sides flagged in ``skip`` (a physical boundary fills them afterwards).
 
     Each value is the parent cell's value plus its van Leer slopes times the child's
     offsets along the cell-centred axes, and along the stagger axis the linear mix of the
@@ -171,11 +179,18 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
         Parent cell coordinate (index units, ghosts included) of the child's lower corner.
     ng : int
         Ghost layers of both arrays.
+    skip : ndarray (3, 2) of bool
+        Sides (axis, lower / upper) whose ghosts (and boundary face, when the field is
+        staggered along that axis) are left alone: the mirror plane, which the
+        reflecting boundary fills over every column afterwards.
     """
     n0, n1, n2 = child.shape
-    i0, o0, g0 = _child_axis_map(n0, ng, corner[0], ratio, stagger == 0)
-    i1, o1, g1 = _child_axis_map(n1, ng, corner[1], ratio, stagger == 1)
-    i2, o2, g2 = _child_axis_map(n2, ng, corner[2], ratio, stagger == 2)
+    i0, o0, g0, f0, s0 = _child_axis_map(n0, ng, corner[0], ratio, stagger == 0,
+                                         skip[0, 0], skip[0, 1])
+    i1, o1, g1, f1, s1 = _child_axis_map(n1, ng, corner[1], ratio, stagger == 1,
+                                         skip[1, 0], skip[1, 1])
+    i2, o2, g2, f2, s2 = _child_axis_map(n2, ng, corner[2], ratio, stagger == 2,
+                                         skip[2, 0], skip[2, 1])
     # the parent box the ghosts read (one more face along the stagger axis)
     lo0, lo1, lo2 = i0[0], i1[0], i2[0]
     m0 = i0[n0 - 1] - lo0 + 1 + (1 if stagger == 0 else 0)
@@ -207,11 +222,11 @@ def prolong_ghosts(parent, child, stagger, ratio, corner, ng):
     e0 = 1 if stagger == 0 else 0
     e1 = 1 if stagger == 1 else 0
     e2 = 1 if stagger == 2 else 0
-    every_k = np.arange(n2)
-    ghost_k = every_k[g2]
-    for i in prange(n0):
+    every_k = np.arange(f2, s2)
+    ghost_k = np.arange(n2)[g2]
+    for i in prange(f0, s0):
         a = i0[i] - lo0
-        for j in range(n1):
+        for j in range(f1, s1):
             b = i1[j] - lo1
             # a column of active cells along x and y has only its z-ghosts to fill
             ks = ghost_k if not g0[i] and not g1[j] else every_k

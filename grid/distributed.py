@@ -333,7 +333,8 @@ class Distributed:
                     corner = np.array([lev.corner[a] + lay.lo[a] / lev.ratio - ex.want[0][a]
                                        for a in range(3)])
                     tmp = np.zeros_like(arr)
-                    bk.prolong_ghosts(blocks[name], tmp, stag, lev.ratio, corner, g)
+                    bk.prolong_ghosts(blocks[name], tmp, stag, lev.ratio, corner, g,
+                                      bk.NO_SKIP)
                     mask = self._outside_mask(k, stag)
                     arr[mask] = tmp[mask]
                 for ax in range(3):

@@ -3,6 +3,8 @@ the parent on every finer level (the mirror plane stays reflecting on every leve
 
 from __future__ import annotations
 
+import numpy as np
+
 from . import boundary_kernels as bk
 from .levels import STAGGER, Level
 
@@ -20,11 +22,22 @@ def fill_level(lev: Level, base: Level, name: str, boundaries, parent=None,
     arr = getattr(lev, name)
     stag = STAGGER[name]
     if parent is not None:
-        bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng)
+        # the reflecting sides are filled below, over every column: not prolonged
+        bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng,
+                          reflected_sides(lev, base, boundaries))
     for ax in range(3):
         for side, kind in zip(("lower", "upper"), boundaries[ax]):
             if parent is None or (kind == "reflect" and _touches(lev, base, ax, side)):
                 bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+
+
+def reflected_sides(lev: Level, base: Level, boundaries) -> np.ndarray:
+    """(3, 2) bool: the sides (axis, lower / upper) of a finer level that lie on a
+    reflecting side of the base (the mirror plane); their ghosts are the base's boundary
+    condition, not the parent's."""
+    return np.array([[kind == "reflect" and _touches(lev, base, ax, side)
+                      for side, kind in zip(("lower", "upper"), boundaries[ax])]
+                     for ax in range(3)], dtype=np.bool_)
 
 
 def fill_ghosts(levels: list[Level], boundaries, names=("rho", "vx", "vy", "vz")) -> None:

@@ -17,7 +17,7 @@ from cases.eos import eos_params
 from cases.geometry import level_geometries
 from cases.spec import load_case
 from grid import boundary_kernels as bk
-from grid.levels import ScratchPool, level_from_arrays
+from grid.levels import STAGGER, ScratchPool, level_from_arrays
 from grid.simulation import GridSimulation
 from grid.transport_kernels import van_leer_slope
 
@@ -86,7 +86,7 @@ def test_linear_field_prolongs_exactly():
             ghost[g:-g, g:-g, g:-g] = False
             arr[ghost] = 0.0
             parent = getattr(levels[lev.geometry.index - 1], name)
-            bk.prolong_ghosts(parent, arr, stag, lev.ratio, lev.corner, lev.ng)
+            bk.prolong_ghosts(parent, arr, stag, lev.ratio, lev.corner, lev.ng, bk.NO_SKIP)
             geo = lev.geometry
             pos = [geo.origin[ax] + (np.arange(geo.shape[ax] + 2 * lev.ng) - lev.ng + 0.5)
                    * geo.dx for ax in range(3)]
@@ -138,7 +138,7 @@ def test_prolonged_ghosts_are_the_per_ghost_formula_bit_for_bit(ratio, corner, s
     before = child.copy()
     span = [int(np.ceil(n / ratio)) + 2 * ng + 4 for n in child.shape]
     parent = rng.random(span)
-    bk.prolong_ghosts(parent, child, stagger, ratio, np.asarray(corner), ng)
+    bk.prolong_ghosts(parent, child, stagger, ratio, np.asarray(corner), ng, bk.NO_SKIP)
     for i, j, k in np.ndindex(child.shape):
         ghost = not all(ng <= c < n - ng for c, n in zip((i, j, k), child.shape))
         ghost = ghost or (stagger >= 0 and (i, j, k)[stagger] == ng)
@@ -148,6 +148,63 @@ def test_prolonged_ghosts_are_the_per_ghost_formula_bit_for_bit(ratio, corner, s
         u = [corner[a] + ((c - ng) + (0.0 if a == stagger else 0.5)) / ratio
              for a, c in enumerate((i, j, k))]
         assert child[i, j, k] == _prolonged_value(parent, u, stagger), (i, j, k)
+
+
+@pytest.mark.parametrize("stagger", [-1, 0, 1, 2])
+def test_skipped_sides_are_left_alone_and_the_rest_prolonged_as_before(stagger):
+    """``skip``: the flagged sides (their ghost layers over every column, and the
+    boundary face of a field staggered along that axis) keep their values; every other
+    ghost is what the kernel gives without skipping, bit for bit."""
+    rng = np.random.default_rng(11 + stagger)
+    ng, ratio, corner = 3, 2, np.array([5.0, 4.5, 3.0])
+    child = rng.random((2 * ng + 8, 2 * ng + 12, 2 * ng + 4))
+    parent = rng.random([int(np.ceil(n / ratio)) + 2 * ng + 4 for n in child.shape])
+    full = child.copy()
+    bk.prolong_ghosts(parent, full, stagger, ratio, corner, ng, bk.NO_SKIP)
+    skip = np.zeros((3, 2), np.bool_)
+    skip[2, 0] = skip[0, 1] = True  # z lower (the mirror plane) and x upper
+    part = child.copy()
+    bk.prolong_ghosts(parent, part, stagger, ratio, corner, ng, skip)
+    left = np.zeros(child.shape, bool)
+    left[:, :, :ng + (1 if stagger == 2 else 0)] = True
+    left[child.shape[0] - ng:, :, :] = True
+    assert np.array_equal(part[left], child[left])
+    assert np.array_equal(part[~left], full[~left])
+
+
+def test_mirror_fill_equals_prolonging_every_side_first():
+    """On a mirror_z hierarchy, fill_ghosts (the z = 0 side not prolonged) gives the
+    arrays of prolonging every side and then reflecting, bit for bit."""
+    from grid.ghosts import _touches, fill_ghosts, fill_level
+
+    spec = small_spec("grid.mirror_z=true")
+    runs = []
+    for _ in range(2):
+        levels = hierarchy(spec, _pulse, _swirl)
+        sim = make_sim(spec, levels)
+        rng = np.random.default_rng(5)
+        for lev in levels:  # values without symmetry: every ghost source matters
+            for name in ("rho", "vx", "vy", "vz"):
+                getattr(lev, name)[...] *= 1.0 + 0.1 * rng.random(getattr(lev, name).shape)
+        runs.append((levels, sim.boundaries))
+    (new, boundaries), (old, _) = runs
+    assert boundaries[2][0] == "reflect"
+    fill_ghosts(new, boundaries)
+    for k, lev in enumerate(old):
+        for name in ("rho", "vx", "vy", "vz"):
+            if k == 0:
+                fill_level(lev, old[0], name, boundaries)
+                continue
+            arr, stag = getattr(lev, name), STAGGER[name]
+            bk.prolong_ghosts(getattr(old[k - 1], name), arr, stag, lev.ratio, lev.corner,
+                              lev.ng, bk.NO_SKIP)
+            for ax in range(3):
+                for side, kind in zip(("lower", "upper"), boundaries[ax]):
+                    if kind == "reflect" and _touches(lev, old[0], ax, side):
+                        bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
+    for k in range(len(new)):
+        for name in ("rho", "vx", "vy", "vz"):
+            assert np.array_equal(getattr(new[k], name), getattr(old[k], name)), (k, name)
 
 
 def _pulse(x, y, z, r0=5e16):
