@@ -12,6 +12,7 @@ Faces are numbered (x-, x+, y-, y+, z-, z+); face ``f`` of a level with cells
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,18 +52,22 @@ def face_shape(shape: tuple[int, int, int], face: int) -> tuple[int, int]:
     return tuple(n for a, n in enumerate(shape) if a != axis)
 
 
+@functools.lru_cache(maxsize=256)
 def face_points(geometry, face: int) -> np.ndarray:
     """Centres of the boundary faces on side ``face``, float64 array (n, 3) [cm].
 
     The normal coordinate is the level's lower or upper edge, the two tangential
-    ones run over the cell centres (C order of :func:`face_shape`).
+    ones run over the cell centres (C order of :func:`face_shape`).  Made once per
+    geometry and face (every Poisson solve asks again) and read-only.
     """
     axis = face // 2
     edge = geometry.origin[axis] if face % 2 == 0 else geometry.upper[axis]
     coords = [geometry.centres(a) for a in range(3)]
     coords[axis] = np.array([edge])
     grids = np.meshgrid(*coords, indexing="ij")
-    return np.stack([g.ravel() for g in grids], axis=1)
+    points = np.stack([g.ravel() for g in grids], axis=1)
+    points.setflags(write=False)
+    return points
 
 
 @dataclass(frozen=True)

@@ -336,12 +336,12 @@ def multipole_potential(points, centre, mass, dipole, quad, grav):
 
 
 @njit(cache=True)
-def _cubic_weights(t, w):
-    """Lagrange weights on nodes 0, 1, 2, 3 at position ``t`` (in node units)."""
-    w[0] = -(t - 1.0) * (t - 2.0) * (t - 3.0) / 6.0
-    w[1] = t * (t - 2.0) * (t - 3.0) / 2.0
-    w[2] = -t * (t - 1.0) * (t - 3.0) / 2.0
-    w[3] = t * (t - 1.0) * (t - 2.0) / 6.0
+def _cubic_weights(t):
+    """Lagrange weights on nodes 0, 1, 2, 3 at position ``t`` (in node units), a tuple."""
+    return (-(t - 1.0) * (t - 2.0) * (t - 3.0) / 6.0,
+            t * (t - 2.0) * (t - 3.0) / 2.0,
+            -t * (t - 1.0) * (t - 3.0) / 2.0,
+            t * (t - 1.0) * (t - 2.0) / 6.0)
 
 
 @njit(cache=True)
@@ -391,18 +391,15 @@ def interpolate_cubic(phi, origin, dx, points, mirror_z):
     n = points.shape[0]
     out = np.empty(n)
     for p in prange(n):
-        wx = np.empty(4)
-        wy = np.empty(4)
-        wz = np.empty(4)
         sx = (points[p, 0] - origin[0]) / dx - 0.5
         sy = (points[p, 1] - origin[1]) / dx - 0.5
         sz = (points[p, 2] - origin[2]) / dx - 0.5
         i0 = _stencil_start(sx, nx, False)
         j0 = _stencil_start(sy, ny, False)
         k0 = _stencil_start(sz, nz, mirror_z)
-        _cubic_weights(sx - i0, wx)
-        _cubic_weights(sy - j0, wy)
-        _cubic_weights(sz - k0, wz)
+        wx = _cubic_weights(sx - i0)
+        wy = _cubic_weights(sy - j0)
+        wz = _cubic_weights(sz - k0)
         acc = 0.0
         for a in range(4):
             for b in range(4):
