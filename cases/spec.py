@@ -156,10 +156,10 @@ class Grid:
                             "linearly in time) | quadratic (the last three, quadratically "
                             "in time; docs/poisson.md)", kind=str,
                             choices=("previous", "extrapolated", "quadratic"))
-    poisson_smoother: str = _f("ssor", "", "multigrid smoother of the Poisson solves: ssor "
-                               "(a forward and a backward Gauss-Seidel sweep before and "
-                               "after the coarse correction) | gauss-seidel (one forward "
-                               "sweep before, one backward after; docs/poisson.md)",
+    poisson_smoother: str = _f("gauss-seidel", "", "multigrid smoother of the Poisson "
+                               "solves: ssor (a forward and a backward Gauss-Seidel sweep "
+                               "before and after the coarse correction) | gauss-seidel (one "
+                               "forward sweep before, one backward after; docs/poisson.md)",
                                kind=str, choices=("ssor", "gauss-seidel"))
 
 
@@ -418,7 +418,8 @@ def spec_from_dict(data: dict[str, Any], source: str = "<dict>") -> CaseSpec:
 #: the code did before the key existed.  A run.toml names every key of its time, so only
 #: folders older than a key lack it.
 STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previous",
-                                               ("grid", "poisson_rtol"): 1e-8}
+                                               ("grid", "poisson_rtol"): 1e-8,
+                                               ("grid", "poisson_smoother"): "ssor"}
 
 
 def stored_spec_from_dict(data: dict[str, Any], source: str = "<stored>") -> CaseSpec:

@@ -134,6 +134,10 @@ def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
     del old_rtol["grid"]["poisson_rtol"]  # before the key: the fixed 1e-8 of grid.poisson
     assert stored_spec_from_dict(old_rtol).grid.poisson_rtol == 1e-8
     assert spec.grid.poisson_rtol == 1e-6
+    old_smoother = spec.to_dict()
+    del old_smoother["grid"]["poisson_smoother"]  # before the key: SSOR sweeps
+    assert stored_spec_from_dict(old_smoother).grid.poisson_smoother == "ssor"
+    assert spec.grid.poisson_smoother == "gauss-seidel"
     named = load_case("bb93", ["grid.poisson_guess=extrapolated"]).to_dict()
     assert stored_spec_from_dict(named).grid.poisson_guess == "extrapolated"
 
