@@ -368,8 +368,10 @@ class LevelPoisson:
             if not any(opts.hasName(prefix + f"mg_levels_pc_sor_{kind}")
                        for kind in ("symmetric", "forward", "backward", "local_symmetric",
                                     "local_forward", "local_backward")):
-                defaults[prefix + "mg_levels_pc_sor_forward"] = ""
-                defaults[prefix + "mg_levels_up_pc_sor_backward"] = ""
+                # the rank-local sweeps: one rank's are the forward and backward
+                # sweeps themselves, and MPI matrices have only those
+                defaults[prefix + "mg_levels_pc_sor_local_forward"] = ""
+                defaults[prefix + "mg_levels_up_pc_sor_local_backward"] = ""
         added = [name for name in defaults if not opts.hasName(name)]
         for name in added:
             opts.setValue(name, defaults[name])

@@ -569,7 +569,7 @@ def _asymmetry(solver) -> float:
 
 
 @pytest.mark.parametrize("smoother, sweeps", [
-    ("ssor", {"local_symmetric"}), ("gauss-seidel", {"forward", "backward"})])
+    ("ssor", {"local_symmetric"}), ("gauss-seidel", {"local_forward", "local_backward"})])
 def test_smoothers_sweep_as_named_and_keep_the_v_cycle_symmetric(smoother, sweeps):
     """grid.poisson_smoother: "ssor" sweeps symmetrically before and after the coarse
     correction, "gauss-seidel" forward before and backward after (a post-smoother of its
@@ -587,7 +587,7 @@ def test_smoothers_sweep_as_named_and_keep_the_v_cycle_symmetric(smoother, sweep
     solver.close()
     assert set(types) == sweeps
     if smoother == "gauss-seidel":
-        assert types[:2] == ["forward", "backward"]
+        assert types[:2] == ["local_forward", "local_backward"]
     assert asym < 1e-12
     ref = NestedPoisson([g], G=G, rtol=1e-10)
     phi_ref = ref.solve([gaussian(g)])[0]
@@ -595,9 +595,9 @@ def test_smoothers_sweep_as_named_and_keep_the_v_cycle_symmetric(smoother, sweep
     assert rel_max_error(phi, phi_ref) < 1e3 * 1e-10
     if smoother == "gauss-seidel":
         skewed = NestedPoisson([g], G=G, smoother=smoother,
-                               options="-mg_levels_up_pc_sor_forward")
+                               options="-mg_levels_up_pc_sor_local_forward")
         skewed.levels[0].ksp.setUp()  # (CG with it does not converge: nothing solved)
-        assert set(_sor_types(skewed)) == {"forward"}
+        assert set(_sor_types(skewed)) == {"local_forward"}
         assert _asymmetry(skewed) > 1e-6
         skewed.close()
 
