@@ -140,6 +140,10 @@ class Grid:
     time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
                               "(each level its own step, docs/grid.md)", kind=str,
                               choices=("global", "subcycle"))
+    reflux: str = _f("mass_momentum", "", "what the subcycled step refluxes at level "
+                     "boundaries: mass_momentum (the mass and the transverse momenta) | "
+                     "mass (the mass only, velocities kept, as the global step does; for "
+                     "checking; docs/grid.md)", kind=str, choices=("mass_momentum", "mass"))
     time_scheme: str = _f("zeus", "", "zeus (source step, then transport with the old face "
                           "velocities: first order in dt) | second_order (half source steps "
                           "around the transport, half-step face densities and velocities in "

@@ -103,7 +103,7 @@ class GridSimulation(Solver):
                  g_const: float = G, t_unit: float = 1.0, case: str = "",
                  gravity_stats: Callable[[], dict] | None = None,
                  time_refinement: str = "global", sinks: GridSinks | None = None,
-                 time_scheme: str = "zeus"):
+                 time_scheme: str = "zeus", reflux: str = "mass_momentum"):
         self.levels = levels
         self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
@@ -120,6 +120,10 @@ class GridSimulation(Solver):
         if time_refinement not in ("global", "subcycle"):
             raise ValueError(f"time_refinement = {time_refinement!r}: global | subcycle")
         self.time_refinement = time_refinement
+        if reflux not in ("mass_momentum", "mass"):
+            raise ValueError(f"reflux = {reflux!r}: mass_momentum | mass")
+        #: what the subcycled step refluxes (the global step refluxes the mass only)
+        self.reflux = reflux
         if time_scheme not in ("zeus", "second_order"):
             raise ValueError(f"time_scheme = {time_scheme!r}: zeus | second_order")
         if time_scheme == "second_order" and time_refinement == "subcycle" and len(levels) > 1:
@@ -629,7 +633,8 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
         heating=g.heating, heating_eta=g.heating_eta,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
         gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
-        time_refinement=g.time_refinement, sinks=sinks, time_scheme=g.time_scheme)
+        time_refinement=g.time_refinement, sinks=sinks, time_scheme=g.time_scheme,
+        reflux=g.reflux)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

@@ -372,8 +372,11 @@ class Subcycler:
             self._accumulate(self.acc_parent[k], (axis, side), planes, dt)
 
     def _synchronise(self, k: int) -> None:
-        """Reflux mass and momenta into level k from its child, then restrict the child."""
+        """Reflux mass and momenta into level k from its child, then restrict the child.
+        With ``grid.reflux = "mass"`` only the mass is refluxed and the parent's
+        velocities are kept, as in the global step."""
         sim = self.sim
+        momentum = sim.reflux == "mass_momentum"
 
         parent, child = sim.levels[k], sim.levels[k + 1]
         sl = self._sl(k)
@@ -402,13 +405,16 @@ class Subcycler:
                 faces2 = [cells[0], slice(s[t2] + 1, s[t2] + m[t2])]
                 zero = np.zeros(3, dtype=np.int64)
                 rho[_index(axis, out_cell, cells, zero)] += sign * (cc["mass"] - pc["mass"])
+                if not momentum:
+                    continue
                 mom[VELOCITIES[t1]][_index(axis, out_cell, faces1, box_lo)] += sign * (
                     cc["h1"] - pc["h1"])
                 mom[VELOCITIES[t2]][_index(axis, out_cell, faces2, box_lo)] += sign * (
                     cc["h2"] - pc["h2"])
         bk.restrict_density(child.rho, parent.rho, child.ratio, child.start, child.ng)
         for ax, name in enumerate(VELOCITIES):
-            getattr(parent, name)[sl] = mom[name] / _face_density(rho, ax, sl)
+            if momentum:
+                getattr(parent, name)[sl] = mom[name] / _face_density(rho, ax, sl)
             bk.restrict_velocity(getattr(child, name), child.rho, getattr(parent, name),
                                  parent.rho, ax, child.ratio, child.start, child.ng)
 

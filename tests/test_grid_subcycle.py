@@ -68,6 +68,53 @@ def test_mass_conserved_with_reflux():
     assert abs(drift) < 1e-12
 
 
+def test_mass_only_reflux_keeps_mass_and_leaves_the_velocities():
+    """grid.reflux = "mass": the mass is still conserved to round-off (same bound as
+    above), the synchronisation changes no parent velocity outside the child (the
+    faces strictly inside it are restricted, as always), and the default, which
+    refluxes the transverse momenta, does change some there."""
+    from grid.subcycle import Subcycler
+
+    spec = small_spec()
+    changed = {}
+    for reflux in ("mass", "mass_momentum"):
+        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
+        sim.reflux = reflux
+        m0 = sim.diagnostics()["mass"]
+        for _ in range(6):
+            sim.step(np.inf)
+        d = sim.diagnostics()
+        assert abs((d["mass"] + d["mass_outflow"]) / m0 - 1.0) < 1e-12
+        # one more base step, the parent's velocities looked at around the
+        # synchronisation of level 0 with its child
+        sub = sim.subcycler
+        assert isinstance(sub, Subcycler)
+        seen = {}
+        original = sub._synchronise
+
+        def spy(k, original=original, sim=sim, seen=seen):
+            if k == 0:
+                seen["before"] = [getattr(sim.levels[0], n).copy() for n in ("vx", "vy", "vz")]
+            original(k)
+            if k == 0:
+                seen["after"] = [getattr(sim.levels[0], n).copy() for n in ("vx", "vy", "vz")]
+        sub._synchronise = spy
+        sim.step(np.inf)
+        child = sim.levels[1]
+        lo = [int(s) for s in child.start]
+        hi = [a + m // child.ratio for a, m in zip(lo, child.n)]
+        diff = 0
+        for ax, (b, a) in enumerate(zip(seen["before"], seen["after"])):
+            outside = np.ones(b.shape, bool)
+            inner = [slice(l, h) for l, h in zip(lo, hi)]
+            inner[ax] = slice(lo[ax] + 1, hi[ax])  # faces strictly inside the child
+            outside[tuple(inner)] = False
+            diff += int(np.count_nonzero(a[outside] != b[outside]))
+        changed[reflux] = diff
+    assert changed["mass"] == 0
+    assert changed["mass_momentum"] > 0
+
+
 def test_mirror_matches_full_domain():
     """mirror_z half = the z >= 0 half of the full domain, with subcycling (bound 1e-8 as
     for the global step; measured 1.3e-15 after 4 steps)."""
