@@ -21,13 +21,13 @@ def fill_level(lev: Level, base: Level, name: str, boundaries, parent=None,
     lev.exchange(name)
     arr = getattr(lev, name)
     stag = STAGGER[name]
+    reflected = reflected_sides(lev, base, boundaries)
     if parent is not None:
         # the reflecting sides are filled below, over every column: not prolonged
-        bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng,
-                          reflected_sides(lev, base, boundaries))
+        bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng, reflected)
     for ax in range(3):
-        for side, kind in zip(("lower", "upper"), boundaries[ax]):
-            if parent is None or (kind == "reflect" and _touches(lev, base, ax, side)):
+        for s, (side, kind) in enumerate(zip(("lower", "upper"), boundaries[ax])):
+            if parent is None or reflected[ax, s]:
                 bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
 
 
