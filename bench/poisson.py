@@ -163,6 +163,45 @@ def _rel_error(phi: np.ndarray, exact: np.ndarray) -> float:
     return float(np.max(np.abs(phi - exact)) / np.max(np.abs(exact)))
 
 
+#: Multigrid settings timed against each other (``variants``): (smoother, operator) of
+#: ``grid.poisson_smoother`` and ``grid.poisson_operator``, the first the reference.
+VARIANTS = (("ssor", "assembled"), ("gauss-seidel", "assembled"),
+            ("gauss-seidel", "stencil"), ("red-black", "stencil"))
+#: Timed cold solves per variant (the fastest is reported).
+VARIANT_REPEATS = 3
+
+
+def _bench_variants(geometries, rho, radius, mass) -> dict:
+    """Cold solves (zero guess, rtol 1e-8) of each of VARIANTS in this process: the
+    fastest of VARIANT_REPEATS, its iterations, the error against the analytic
+    potential and the time relative to the first variant."""
+    from grid.poisson import NestedPoisson
+
+    out = {}
+    for smoother, operator in VARIANTS:
+        solver = NestedPoisson(geometries, G=G, smoother=smoother, operator=operator)
+        solver.solve(rho)  # set-up and compilation
+        times = []
+        for _ in range(VARIANT_REPEATS):
+            solver.reset()
+            start = time.perf_counter()
+            phi = solver.solve(rho)
+            times.append(time.perf_counter() - start)
+        stats = solver.last_stats
+        out[f"{smoother}/{operator}"] = {
+            "smoother": stats[0]["smoother"], "operator": stats[0]["operator"],
+            "iterations": [s["iterations"] for s in stats],
+            "seconds": min(times),
+            "rel_error": _rel_error(phi[-1], uniform_sphere_potential(geometries[-1],
+                                                                      radius, mass)),
+        }
+        solver.close()
+    first = out[f"{VARIANTS[0][0]}/{VARIANTS[0][1]}"]["seconds"]
+    for v in out.values():
+        v["seconds_vs_first"] = v["seconds"] / first
+    return out
+
+
 def _bench_case(geometries, radius, mass, *, reference: bool) -> dict:
     """Time one cold multigrid solve of a uniform sphere and the scipy CG reference."""
     from grid.poisson import NestedPoisson
@@ -358,7 +397,9 @@ def bench_poisson(cells: int | None = None) -> dict:
     dict
         The keys of the 128^3 case (or the ``cells`` case) at the top level
         (cells, iterations, seconds, rel_error, reference_seconds,
-        speedup_vs_reference, ...) and ``cases``: one such dict per case.
+        speedup_vs_reference, ...; ``variants``: the smoothers and operators of
+        VARIANTS timed against each other on that level) and ``cases``: one such dict
+        per case.
         Problem: uniform sphere of 1 M_sun, radius 5e16 cm, box 2e17 cm (bb93).
     """
     spec = load_case("bb93")
@@ -373,6 +414,10 @@ def bench_poisson(cells: int | None = None) -> dict:
     if cells is None:
         cases["nested_bb93"] = _bench_case(level_geometries(spec), radius, mass,
                                            reference=True)
+    last = [_single_geometry(sizes[-1], box)]
+    variants = _bench_variants(last, nested_density(
+        last, lambda g: uniform_sphere_density(g, radius, mass)), radius, mass)
+    cases[f"single_{sizes[-1]}"]["variants"] = variants
     top = dict(cases[f"single_{sizes[-1]}"])
     top["problem"] = "uniform sphere, M = 1 M_sun, R = 5e16 cm, box 4 R"
     top["cases"] = cases

@@ -163,8 +163,17 @@ class Grid:
     poisson_smoother: str = _f("gauss-seidel", "", "multigrid smoother of the Poisson "
                                "solves: ssor (a forward and a backward Gauss-Seidel sweep "
                                "before and after the coarse correction) | gauss-seidel (one "
-                               "forward sweep before, one backward after; docs/poisson.md)",
-                               kind=str, choices=("ssor", "gauss-seidel"))
+                               "forward sweep before, one backward after) | red-black (one "
+                               "red-black sweep before, one in the opposite colour order "
+                               "after; needs poisson_operator = stencil, else gauss-seidel "
+                               "is used; docs/poisson.md)",
+                               kind=str, choices=("ssor", "gauss-seidel", "red-black"))
+    poisson_operator: str = _f("assembled", "", "operators of the Poisson multigrid: "
+                               "assembled (PETSc matrices) | stencil (the 7-point operator "
+                               "and the transfers applied by numba kernels wherever PETSc "
+                               "only multiplies; one rank, rediscretised levels, else "
+                               "assembled; docs/poisson.md)", kind=str,
+                               choices=("assembled", "stencil"))
 
 
 @dataclass(frozen=True)
@@ -423,7 +432,8 @@ def spec_from_dict(data: dict[str, Any], source: str = "<dict>") -> CaseSpec:
 #: folders older than a key lack it.
 STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previous",
                                                ("grid", "poisson_rtol"): 1e-8,
-                                               ("grid", "poisson_smoother"): "ssor"}
+                                               ("grid", "poisson_smoother"): "ssor",
+                                               ("grid", "poisson_operator"): "assembled"}
 
 
 def stored_spec_from_dict(data: dict[str, Any], source: str = "<stored>") -> CaseSpec:

@@ -5,7 +5,9 @@ the cell centres, solved by conjugate gradients preconditioned with geometric
 multigrid (PCMG) over a hierarchy of coarsened DMDAs: cell-centred trilinear
 prolongation, restriction its (scaled) transpose, the 7-point operator
 rediscretised on every coarse DMDA (Galerkin P^T A P when an axis cannot be
-halved), Gauss-Seidel smoothing (SMOOTHERS), LU on the coarsest level.  The base
+halved), Gauss-Seidel smoothing (SMOOTHERS), LU on the coarsest level; the
+operators and transfers either assembled or applied matrix-free by numba kernels
+(OPERATORS, :mod:`grid.poisson_shells`).  The base
 level takes Dirichlet values from a multipole expansion of its mass
 (:mod:`grid.multipole`), each child level from its parent's potential.
 Everything is built once; each solve starts from the previous potential.
@@ -18,6 +20,7 @@ index fastest) is the arrays' C order and local vector blocks copy straight in.
 
 from __future__ import annotations
 
+import logging
 import shlex
 import time
 from dataclasses import dataclass
@@ -29,6 +32,13 @@ petsc4py.init()
 from petsc4py import PETSc  # noqa: E402  (petsc4py.init must run first)
 
 from .multipole import boundary_codes, interpolated_faces, multipole_faces  # noqa: E402
+from .poisson_shells import (  # noqa: E402
+    LaplacianShell,
+    ProlongationShell,
+    RedBlackSmoother,
+    RestrictionShell,
+    shell_matrix,
+)
 from .poisson_kernels import (  # noqa: E402
     DIRICHLET,
     NEUMANN,
@@ -38,6 +48,8 @@ from .poisson_kernels import (  # noqa: E402
     prolongation_csr,
     truncation_norm,
 )
+
+log = logging.getLogger("sphgrid.grid")
 
 #: Default options prefix of the gravity solver.
 OPTIONS_PREFIX = "grav_"
@@ -65,7 +77,18 @@ MAX_GUESS_SUM = 100.0
 #: symmetric Gauss-Seidel sweep pair (forward then backward) before and after the
 #: coarse correction; "gauss-seidel" one forward sweep before it (from a zero guess) and
 #: one backward sweep after it.  Both keep the V-cycle symmetric, as CG needs.
-SMOOTHERS = ("ssor", "gauss-seidel")
+#: "red-black" one red-black Gauss-Seidel sweep (red cells, then black) before it and
+#: one in the opposite colour order after it, with the shell kernels of
+#: :mod:`grid.poisson_shells` (it needs the stencil operators: one rank; with assembled
+#: operators "gauss-seidel" is used instead).
+SMOOTHERS = ("ssor", "gauss-seidel", "red-black")
+#: Operators of the multigrid levels (``grid.poisson_operator``): "assembled" PETSc
+#: matrices everywhere; "stencil" shell matrices that apply the 7-point operator and
+#: the transfers with numba kernels (:mod:`grid.poisson_shells`) wherever PETSc only
+#: multiplies, the assembled matrices kept for the smoothers' sweeps and the coarsest
+#: factorisation.  "stencil" needs one rank and rediscretised coarse operators (the
+#: Galerkin product P^T A P needs assembled factors); otherwise "assembled" is used.
+OPERATORS = ("assembled", "stencil")
 #: Solutions kept per level for each guess (the last one included).
 _KEPT = {"previous": 1, "extrapolated": 2, "quadratic": 3}
 #: Coarsening stops once a level has at most this many cells (solved directly).
@@ -222,9 +245,12 @@ class LevelPoisson:
         extrapolated linearly in time to the time of this solve (when the solve is
         given its time and two earlier timed solves exist; else the previous one), or
         the last three extrapolated quadratically (linearly while only two are known).
-    smoother : {"ssor", "gauss-seidel"}
+    smoother : {"ssor", "gauss-seidel", "red-black"}
         Multigrid smoothing (SMOOTHERS); the prefixed ``mg_levels_*`` options of the
-        user override it (``mg_levels_up_*`` the post-smoother of "gauss-seidel").
+        user override it (``mg_levels_up_*`` the post-smoother of "gauss-seidel" and
+        "red-black").  ``self.smoother`` is the one used.
+    operator : {"assembled", "stencil"}
+        Level operators and transfers (OPERATORS); ``self.operator`` is the one used.
 
     Notes
     -----
@@ -236,7 +262,9 @@ class LevelPoisson:
     def __init__(self, shape, codes, *, prefix: str = OPTIONS_PREFIX, rtol: float = RTOL,
                  comm=None, coarsest_cells: int = COARSEST_CELLS,
                  coarse_operator: str | None = None, guess: str = "previous",
-                 smoother: str = "ssor"):
+                 smoother: str = "ssor", operator: str = "assembled"):
+        if operator not in OPERATORS:
+            raise ValueError(f"operator = {operator!r}: {' | '.join(OPERATORS)}")
         if guess not in GUESSES:
             raise ValueError(f"guess = {guess!r}: {' | '.join(GUESSES)}")
         if smoother not in SMOOTHERS:
@@ -292,6 +320,15 @@ class LevelPoisson:
             if coarse_operator == "rediscretised":
                 restrict.scale(0.5)
             self._restrictions.append(restrict)
+        stencil = (operator == "stencil" and comm.getSize() == 1 and len(shapes) > 1
+                   and coarse_operator == "rediscretised")
+        self.operator = "stencil" if stencil else "assembled"
+        self._shells = self._stencil_operators(shapes) if stencil else None
+        if smoother == "red-black":
+            if not stencil:
+                log.warning("red-black smoothing needs the stencil operators (one rank, "
+                            "rediscretised levels): Gauss-Seidel sweeps are used")
+                self.smoother = "gauss-seidel"
         self.ksp = self._create_ksp(prefix, rtol, comm)
         self.x = self.da.createGlobalVec()
         self.b = self.da.createGlobalVec()
@@ -314,10 +351,30 @@ class LevelPoisson:
                             np.asarray(box.hi, np.int64), self.codes)
         return _csr_matrix(box, box, csr, da, comm)
 
+    def _stencil_operators(self, shapes) -> dict:
+        """Shell matrices of every level but the coarsest, and of every transfer."""
+        sizes = [int(np.prod(s)) for s in shapes]
+        ops = [shell_matrix(LaplacianShell(s, self.codes), n, n)
+               for s, n in zip(shapes[:-1], sizes[:-1])]
+        if self.periodic:
+            ops[0].setNullSpace(self._nullspace)
+        prolong = [shell_matrix(ProlongationShell(shapes[lv], shapes[lv + 1], self.codes),
+                                sizes[lv], sizes[lv + 1]) for lv in range(len(shapes) - 1)]
+        restrict = [shell_matrix(RestrictionShell(shapes[lv], shapes[lv + 1], self.codes,
+                                                  0.5), sizes[lv + 1], sizes[lv])
+                    for lv in range(len(shapes) - 1)]
+        return {"operators": ops, "prolongations": prolong, "restrictions": restrict}
+
     def _create_ksp(self, prefix, rtol, comm):
         ksp = PETSc.KSP().create(comm)
         ksp.setOptionsPrefix(prefix)
-        ksp.setOperators(self.matrix)
+        shells = self._shells
+        # with shells, PETSc multiplies by the shell (Amat) and sweeps or factors the
+        # assembled matrix (Pmat)
+        if shells:
+            ksp.setOperators(shells["operators"][0], self.matrix)
+        else:
+            ksp.setOperators(self.matrix)
         ksp.setType(PETSc.KSP.Type.CG)
         ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
         ksp.setTolerances(rtol=rtol, atol=0.0, max_it=200)
@@ -336,21 +393,26 @@ class LevelPoisson:
             pc.setMGType(PETSc.PC.MGType.MULTIPLICATIVE)
             pc.setMGCycleType(PETSc.PC.MGCycleType.V)
             # PETSc numbers multigrid levels coarsest = 0; ours are finest = 0.
-            for lv, (prolong, restrict) in enumerate(zip(self._prolongations,
-                                                          self._restrictions)):
+            transfers = (zip(shells["prolongations"], shells["restrictions"]) if shells
+                         else zip(self._prolongations, self._restrictions))
+            for lv, (prolong, restrict) in enumerate(transfers):
                 pc.setMGInterpolation(n_levels - 1 - lv, prolong)
                 pc.setMGRestriction(n_levels - 1 - lv, restrict)
             if self.coarse_operator == "rediscretised":
                 for lv in range(1, n_levels):
-                    level_ksp = (pc.getMGCoarseSolve() if lv == n_levels - 1
-                                 else pc.getMGSmoother(n_levels - 1 - lv))
-                    level_ksp.setOperators(self._operators[lv])
+                    if lv == n_levels - 1:
+                        pc.getMGCoarseSolve().setOperators(self._operators[lv])
+                    elif shells:
+                        pc.getMGSmoother(n_levels - 1 - lv).setOperators(
+                            shells["operators"][lv], self._operators[lv])
+                    else:
+                        pc.getMGSmoother(n_levels - 1 - lv).setOperators(self._operators[lv])
             for petsc_level in range(1, n_levels):
                 # one Richardson step with SOR (omega = 1) before and after the coarse
-                # correction (the sweep directions of SMOOTHERS: below)
+                # correction (the sweep directions of SMOOTHERS: below), or the red-black
+                # sweep
                 smoother = pc.getMGSmoother(petsc_level)
-                smoother.setType(PETSc.KSP.Type.RICHARDSON)
-                smoother.getPC().setType(PETSc.PC.Type.SOR)
+                self._set_smoothing(smoother, petsc_level, first=0)
                 smoother.setTolerances(max_it=1)
             coarse = pc.getMGCoarseSolve()
             coarse.setType(PETSc.KSP.Type.PREONLY)
@@ -363,8 +425,9 @@ class LevelPoisson:
         defaults = {}
         if n_levels > 1 and self.coarse_operator == "galerkin":
             defaults[prefix + "pc_mg_galerkin"] = "both"
-        if n_levels > 1 and self.smoother == "gauss-seidel":
+        if n_levels > 1 and self.smoother in ("gauss-seidel", "red-black"):
             defaults[prefix + "pc_mg_distinct_smoothup"] = ""
+        if n_levels > 1 and self.smoother == "gauss-seidel":
             if not any(opts.hasName(prefix + f"mg_levels_pc_sor_{kind}")
                        for kind in ("symmetric", "forward", "backward", "local_symmetric",
                                     "local_forward", "local_backward")):
@@ -386,12 +449,31 @@ class LevelPoisson:
                 for petsc_level in range(1, n_levels):
                     pc.getMGSmoother(petsc_level).setFromOptions()
                     if distinct:
-                        pc.getMGSmootherUp(petsc_level).setFromOptions()
+                        up = pc.getMGSmootherUp(petsc_level)
+                        if self.smoother == "red-black":
+                            # the opposite colour order: the transpose of the pre-sweep
+                            self._set_smoothing(up, petsc_level, first=1)
+                        up.setFromOptions()
                 pc.getMGCoarseSolve().setFromOptions()
         finally:
             for name in added:
                 opts.delValue(name)
         return ksp
+
+    def _set_smoothing(self, smoother, petsc_level: int, first: int) -> None:
+        """The smoother KSP of PETSc level ``petsc_level``: Richardson with SOR on the
+        assembled matrix, or the red-black sweep relaxing colour ``first`` first."""
+        if self.smoother != "red-black":
+            smoother.setType(PETSc.KSP.Type.RICHARDSON)
+            smoother.getPC().setType(PETSc.PC.Type.SOR)
+            return
+        shape = self.level_shapes[len(self.level_shapes) - 1 - petsc_level]
+        smoother.setType(PETSc.KSP.Type.PYTHON)
+        smoother.setPythonContext(RedBlackSmoother(shape, self.codes, first))
+        smoother.getPC().setType(PETSc.PC.Type.NONE)
+        # a Python KSP declares no "none" norm, the multigrid's choice for its smoothers;
+        # the sweep computes no norm whatever the type says
+        smoother.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
 
     def whole(self, vec) -> np.ndarray:
         """A global vector of this level as one (nx, ny, nz) array on every rank (natural
@@ -510,6 +592,8 @@ class LevelPoisson:
             "seconds": seconds,
             "setup_seconds": self.setup_seconds,
             "mg_levels": len(self.level_shapes),
+            "operator": self.operator,
+            "smoother": self.smoother,
             "rtol": float(self.ksp.getTolerances()[0]),
             "guess_weight": weight,
             "guess_order": order,
@@ -543,7 +627,8 @@ class LevelPoisson:
     def destroy(self) -> None:
         """Free the PETSc objects."""
         kept = [v for v in (self.x_prev, self.x_prev2) if v is not None]
-        for obj in [self.ksp, self.x, self.b, *kept,
+        shells = [m for mats in (self._shells or {}).values() for m in mats]
+        for obj in [self.ksp, self.x, self.b, *kept, *shells,
                     *self._operators, *self._prolongations,
                     *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
@@ -592,8 +677,10 @@ class NestedPoisson:
     guess : {"previous", "extrapolated", "quadratic"}
         Initial guess of each level's solve (:class:`LevelPoisson`); "extrapolated"
         and "quadratic" need the solves' times (``t`` of :meth:`solve`).
-    smoother : {"ssor", "gauss-seidel"}
+    smoother : {"ssor", "gauss-seidel", "red-black"}
         Multigrid smoother of every level (:class:`LevelPoisson`).
+    operator : {"assembled", "stencil"}
+        Multigrid operators of every level (:class:`LevelPoisson`).
 
     Attributes
     ----------
@@ -615,7 +702,8 @@ class NestedPoisson:
     def __init__(self, geometries, *, G: float, options=None, periodic: bool = False,
                  mirror_z: bool | None = None, rtol: float = RTOL,
                  prefix: str = OPTIONS_PREFIX, coarse_operator: str | None = None,
-                 tolerance: str = "fixed", guess: str = "previous", smoother: str = "ssor"):
+                 tolerance: str = "fixed", guess: str = "previous", smoother: str = "ssor",
+                 operator: str = "assembled"):
         if tolerance not in ("fixed", "truncation"):
             raise ValueError(f"tolerance = {tolerance!r}: fixed | truncation")
         self.tolerance = tolerance
@@ -639,7 +727,7 @@ class NestedPoisson:
         try:
             self.levels = [LevelPoisson(g.shape, self.codes, prefix=prefix, rtol=rtol,
                                         coarse_operator=coarse_operator, guess=guess,
-                                        smoother=smoother)
+                                        smoother=smoother, operator=operator)
                            for g in geometries]
         finally:
             # the KSPs read the options once, at set-up: remove them at once so that they

@@ -163,6 +163,8 @@ class GridSimulation(Solver):
             self.weights = coverage_weights(levels, self.mirror)
         self.jeans_alarm: dict[str, Any] | None = None
         self.log_sink: Callable[[str], None] | None = None
+        #: the Poisson settings in effect have been written to the log
+        self._poisson_setup_logged = False
         self._jeans: dict[str, float] = {}
         self._events: list[str] = []
         self.poisson = None  # the NestedPoisson behind ``gravity`` (warm start in checkpoints)
@@ -508,6 +510,12 @@ class GridSimulation(Solver):
         parts = [f"L{k}: {st.get('ksp_type')}/{st.get('pc_type')} its={st.get('iterations')} "
                  f"rel_res={st.get('rel_residual', float('nan')):.1e}"
                  for k, st in enumerate(stats) if st]
+        if parts and not self._poisson_setup_logged:
+            # the settings in effect (red-black and stencil fall back on several ranks)
+            first = next(st for st in stats if st)
+            self.log_sink(f"gravity: multigrid smoother {first.get('smoother')}, "
+                          f"operators {first.get('operator')}")
+            self._poisson_setup_logged = True
         if parts:
             self.log_sink(f"gravity step {self.steps}: " + "; ".join(parts))
 
@@ -606,7 +614,8 @@ def _make_gravity(spec: CaseSpec, petsc_options: str | None):
     solver = NestedPoisson(level_geometries(spec), G=G, options=petsc_options,
                            tolerance=spec.grid.poisson_tolerance,
                            rtol=spec.grid.poisson_rtol, guess=spec.grid.poisson_guess,
-                           smoother=spec.grid.poisson_smoother)
+                           smoother=spec.grid.poisson_smoother,
+                           operator=spec.grid.poisson_operator)
     return solver, lambda: getattr(solver, "last_stats", {})
 
 
