@@ -32,13 +32,6 @@ petsc4py.init()
 from petsc4py import PETSc  # noqa: E402  (petsc4py.init must run first)
 
 from .multipole import boundary_codes, interpolated_faces, multipole_faces  # noqa: E402
-from .poisson_shells import (  # noqa: E402
-    LaplacianShell,
-    ProlongationShell,
-    RedBlackSmoother,
-    RestrictionShell,
-    shell_matrix,
-)
 from .poisson_kernels import (  # noqa: E402
     DIRICHLET,
     NEUMANN,
@@ -47,6 +40,13 @@ from .poisson_kernels import (  # noqa: E402
     poisson_rhs,
     prolongation_csr,
     truncation_norm,
+)
+from .poisson_shells import (  # noqa: E402
+    LaplacianShell,
+    ProlongationShell,
+    RedBlackSmoother,
+    RestrictionShell,
+    shell_matrix,
 )
 
 log = logging.getLogger("sphgrid.grid")
@@ -324,11 +324,9 @@ class LevelPoisson:
                    and coarse_operator == "rediscretised")
         self.operator = "stencil" if stencil else "assembled"
         self._shells = self._stencil_operators(shapes) if stencil else None
-        if smoother == "red-black":
-            if not stencil:
-                log.warning("red-black smoothing needs the stencil operators (one rank, "
-                            "rediscretised levels): Gauss-Seidel sweeps are used")
-                self.smoother = "gauss-seidel"
+        if smoother == "red-black" and not stencil:
+            # red-black sweeps act on whole arrays: Gauss-Seidel sweeps instead
+            self.smoother = "gauss-seidel"
         self.ksp = self._create_ksp(prefix, rtol, comm)
         self.x = self.da.createGlobalVec()
         self.b = self.da.createGlobalVec()
@@ -733,6 +731,13 @@ class NestedPoisson:
             # the KSPs read the options once, at set-up: remove them at once so that they
             # cannot reach a later solver in the same process
             self._remove_options()
+        fallen = sorted({(lv.smoother, lv.operator) for lv in self.levels
+                         if (lv.smoother, lv.operator) != (smoother, operator)
+                         and "stencil" in (operator, lv.operator)})
+        for used in fallen:
+            log.warning("Poisson: smoother %s with %s operators asked for, %s with %s "
+                        "operators used (the stencil operators need one rank and "
+                        "rediscretised levels)", smoother, operator, *used)
         self.last_stats: list[dict] = [{} for _ in geometries]
         self.boundary_faces: list[tuple] = [() for _ in geometries]
         self.phi: list[np.ndarray | None] = [None for _ in geometries]

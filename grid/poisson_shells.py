@@ -5,9 +5,9 @@ PETSc shell matrices (``Mat.createPython``) whose products call the numba kernel
 multigrid level and the prolongation and restriction between them.  They stand in
 for the assembled matrices wherever PETSc only multiplies (the CG iteration, the
 multigrid residuals and transfers); PETSc's SOR sweeps and the coarsest
-factorisation keep the assembled matrices.  A Python KSP does the
-red-black Gauss-Seidel sweeps of ``grid.poisson_smoother = red-black``.  One rank only: the arrays are the whole
-level.
+factorisation keep the assembled matrices.  A Python KSP does the red-black
+Gauss-Seidel sweeps of ``grid.poisson_smoother = red-black``.  One rank only: the
+arrays are the whole level.
 """
 
 from __future__ import annotations

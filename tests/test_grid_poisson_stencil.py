@@ -13,6 +13,7 @@ import logging
 import numpy as np
 import pytest
 import scipy.sparse
+from test_grid_poisson import BOX, _asymmetry, gaussian, rel_max_error, single  # noqa: E402
 
 from cases.geometry import LevelGeometry
 from cases.units import G
@@ -28,7 +29,6 @@ from grid.stencil_kernels import (
     restrict,
     restriction_table,
 )
-from test_grid_poisson import BOX, _asymmetry, gaussian, rel_max_error, single  # noqa: E402
 
 EPS = np.finfo(np.float64).eps
 CODES = {"dirichlet": boundary_codes(), "mirror": boundary_codes(mirror_z=True),
@@ -153,15 +153,18 @@ def test_stencil_falls_back_to_assembled_where_it_cannot_run(caplog):
     axis, so every smoothed extent is even: the colours alternate across a periodic
     wrap.)"""
     g = LevelGeometry(0, BOX / 48, (-0.5 * BOX, -0.5 * BOX, -BOX / 32), (48, 48, 3), 1)
-    solver = NestedPoisson([g], G=G, operator="stencil", smoother="red-black")
     with caplog.at_level(logging.WARNING, logger="sphgrid.grid"):
-        level = LevelPoisson(g.shape, boundary_codes(), operator="stencil",
-                             smoother="red-black")
+        solver = NestedPoisson([g], G=G, operator="stencil", smoother="red-black")
+    level = solver.levels[0]
     assert level.coarse_operator == "galerkin" and level.operator == "assembled"
     assert level.smoother == "gauss-seidel"
-    assert "red-black" in caplog.text
-    level.destroy()
-    assert solver.levels[0].operator == "assembled"
+    assert "gauss-seidel with assembled operators used" in caplog.text
+    solver.close()
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="sphgrid.grid"):
+        solver = NestedPoisson([single(16)], G=G, operator="stencil", smoother="red-black")
+    assert (solver.levels[0].operator, solver.levels[0].smoother) == ("stencil", "red-black")
+    assert caplog.text == ""
     solver.close()
     with pytest.raises(ValueError, match="operator"):
         LevelPoisson((16, 16, 16), boundary_codes(), operator="csr")
