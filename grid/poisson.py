@@ -296,13 +296,36 @@ class LevelPoisson:
             raise ValueError("rediscretised coarse operators need every axis halved on "
                              f"every level, got {shapes}")
         self.coarse_operator = coarse_operator
-        n_ops = len(shapes) if coarse_operator == "rediscretised" else 1
-        self._operators = [self._laplacian(boxes[lv], das[lv], comm) for lv in range(n_ops)]
-        self.matrix = self._operators[0]
+        stencil = (operator == "stencil" and comm.getSize() == 1 and len(shapes) > 1
+                   and coarse_operator == "rediscretised")
+        self.operator = "stencil" if stencil else "assembled"
+        if smoother == "red-black" and not stencil:
+            # red-black sweeps act on whole arrays: Gauss-Seidel sweeps instead
+            self.smoother = "gauss-seidel"
         if self.periodic:
             self._nullspace = PETSc.NullSpace().create(constant=True, comm=comm)
+        # Assembled operators where something sweeps or factors them: every level (the
+        # finest only with Galerkin products); with red-black sweeps on the stencil only
+        # the coarsest, whose LU needs one.  None elsewhere.
+        if coarse_operator == "galerkin":
+            assembled = [lv == 0 for lv in range(len(shapes))]
+        elif self.smoother == "red-black":
+            assembled = [lv == len(shapes) - 1 for lv in range(len(shapes))]
+        else:
+            assembled = [True] * len(shapes)
+        self._operators = [self._laplacian(boxes[lv], das[lv], comm) if assembled[lv]
+                           else None for lv in range(len(shapes))]
+        self._shells = self._stencil_operators(shapes) if stencil else None
+        #: the finest level's matrix, assembled unless nothing needs it (then the shell)
+        self.matrix = (self._operators[0] if self._operators[0] is not None
+                       else self._shells["operators"][0])
+        if self.periodic:
             self.matrix.setNullSpace(self._nullspace)
-        self._prolongations = [
+        # Assembled transfers unless the shells replace them.  Restriction as an explicit
+        # matrix (a MatMult is cheaper than MatMultTranspose).  With rediscretised
+        # operators A_l = -dx_l^2 del^2 the consistent scaling of P^T is 1/2: full
+        # weighting (P^T / 8) times the ratio dx_c^2 / dx_f^2 = 4.
+        self._prolongations = [] if stencil else [
             _csr_matrix(boxes[lv], boxes[lv + 1],
                         prolongation_csr(np.asarray(boxes[lv].shape, np.int64),
                                          np.asarray(boxes[lv + 1].shape, np.int64),
@@ -310,9 +333,6 @@ class LevelPoisson:
                                          np.asarray(boxes[lv].hi, np.int64), self.codes),
                         das[lv + 1], comm)
             for lv in range(len(shapes) - 1)]
-        # Restriction as an explicit matrix (a MatMult is cheaper than MatMultTranspose).
-        # With rediscretised operators A_l = -dx_l^2 del^2 the consistent scaling of
-        # P^T is 1/2: full weighting (P^T / 8) times the ratio dx_c^2 / dx_f^2 = 4.
         self._restrictions = []
         for prolong in self._prolongations:
             restrict = PETSc.Mat()
@@ -320,13 +340,6 @@ class LevelPoisson:
             if coarse_operator == "rediscretised":
                 restrict.scale(0.5)
             self._restrictions.append(restrict)
-        stencil = (operator == "stencil" and comm.getSize() == 1 and len(shapes) > 1
-                   and coarse_operator == "rediscretised")
-        self.operator = "stencil" if stencil else "assembled"
-        self._shells = self._stencil_operators(shapes) if stencil else None
-        if smoother == "red-black" and not stencil:
-            # red-black sweeps act on whole arrays: Gauss-Seidel sweeps instead
-            self.smoother = "gauss-seidel"
         self.ksp = self._create_ksp(prefix, rtol, comm)
         self.x = self.da.createGlobalVec()
         self.b = self.da.createGlobalVec()
@@ -350,7 +363,8 @@ class LevelPoisson:
         return _csr_matrix(box, box, csr, da, comm)
 
     def _stencil_operators(self, shapes) -> dict:
-        """Shell matrices of every level but the coarsest, and of every transfer."""
+        """Shell matrices of every level but the coarsest, and of every transfer (the
+        periodic null space on the finest)."""
         sizes = [int(np.prod(s)) for s in shapes]
         ops = [shell_matrix(LaplacianShell(s, self.codes), n, n)
                for s, n in zip(shapes[:-1], sizes[:-1])]
@@ -402,7 +416,8 @@ class LevelPoisson:
                         pc.getMGCoarseSolve().setOperators(self._operators[lv])
                     elif shells:
                         pc.getMGSmoother(n_levels - 1 - lv).setOperators(
-                            shells["operators"][lv], self._operators[lv])
+                            shells["operators"][lv], shells["operators"][lv]
+                            if self._operators[lv] is None else self._operators[lv])
                     else:
                         pc.getMGSmoother(n_levels - 1 - lv).setOperators(self._operators[lv])
             for petsc_level in range(1, n_levels):
@@ -627,7 +642,7 @@ class LevelPoisson:
         kept = [v for v in (self.x_prev, self.x_prev2) if v is not None]
         shells = [m for mats in (self._shells or {}).values() for m in mats]
         for obj in [self.ksp, self.x, self.b, *kept, *shells,
-                    *self._operators, *self._prolongations,
+                    *(m for m in self._operators if m is not None), *self._prolongations,
                     *self._restrictions, *self._das, *(self._to_all or ())]:
             obj.destroy()
 

@@ -190,7 +190,12 @@ def test_red_black_v_cycle_is_symmetric_and_solves_the_same_system(name):
     g = single(32, mirror_z=not periodic)
     solver = NestedPoisson([g], G=G, rtol=1e-10, smoother="red-black", operator="stencil",
                            periodic=periodic)
-    assert solver.levels[0].smoother == "red-black"
+    level = solver.levels[0]
+    assert level.smoother == "red-black"
+    # nothing sweeps an assembled matrix: only the coarsest LU has one
+    assert [m is None for m in level._operators] == [True] * (len(level.level_shapes) - 1) \
+        + [False]
+    assert level._prolongations == [] and level._restrictions == []
     rho = gaussian(g)
     phi = solver.solve([rho])[0]
     assert set(_colours(solver)) == {(0, 1)}
