@@ -160,7 +160,7 @@ class Grid:
                             "linearly in time) | quadratic (the last three, quadratically "
                             "in time; docs/poisson.md)", kind=str,
                             choices=("previous", "extrapolated", "quadratic"))
-    poisson_smoother: str = _f("gauss-seidel", "", "multigrid smoother of the Poisson "
+    poisson_smoother: str = _f("red-black", "", "multigrid smoother of the Poisson "
                                "solves: ssor (a forward and a backward Gauss-Seidel sweep "
                                "before and after the coarse correction) | gauss-seidel (one "
                                "forward sweep before, one backward after) | red-black (one "
@@ -168,7 +168,7 @@ class Grid:
                                "after; needs poisson_operator = stencil, else gauss-seidel "
                                "is used; docs/poisson.md)",
                                kind=str, choices=("ssor", "gauss-seidel", "red-black"))
-    poisson_operator: str = _f("assembled", "", "operators of the Poisson multigrid: "
+    poisson_operator: str = _f("stencil", "", "operators of the Poisson multigrid: "
                                "assembled (PETSc matrices) | stencil (the 7-point operator "
                                "and the transfers applied by numba kernels wherever PETSc "
                                "only multiplies; one rank, rediscretised levels, else "

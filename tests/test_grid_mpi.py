@@ -9,12 +9,13 @@ Bound (RTOL = 1e-6 on rho_max, rho_cen, mass and the energies; the last time ste
 compared, being clipped to the output time, a difference of nearly equal times): the
 hydrodynamics of the two runs is the same arithmetic on the same cell values (checked
 bit for bit in tests/test_grid_distributed.py); the mass and energy sums add their
-per-rank parts in another order (1e-16). The Poisson solve differs: on two ranks the SOR
-smoother of the multigrid V-cycle is rank-local and the coarsest level is solved
-redundantly, so CG takes other iterates to the same stopping test, a relative residual
-of rtol = 1e-8 (set for these runs; the case default is looser). The relative error of
-the potential is at most kappa * rtol, kappa the condition number of the 7-point
-operator, about (2 n / pi)^2 = 100 on these 16-cell levels: 1e-6. Over these few steps a
+per-rank parts in another order (1e-16). The Poisson solve differs: one rank runs the
+case default (red-black sweeps over the stencil operators), two ranks the assembled
+matrices with rank-local Gauss-Seidel sweeps (the stencil operators need one rank) and
+a redundant coarsest solve, so CG takes other iterates to the same stopping test, a
+relative residual of rtol = 1e-8 (set for these runs; the case default is looser). The
+relative error of the potential is at most kappa * rtol, kappa the condition number of
+the 7-point operator, about (2 n / pi)^2 = 100 on these 16-cell levels: 1e-6. Over these few steps a
 potential error changes the velocities by dt times its gradient and the densities by
 less (the acceleration limit of grid.timestep keeps dt^2 |grad phi| / dx below 1), so
 1e-6 bounds the series too.
@@ -113,6 +114,15 @@ def test_two_ranks_give_the_one_rank_series(runs):
     assert (runs / "two" / "status.json").exists()
     assert len(list((runs / "two" / "snapshots").glob("*.hdf5"))) == \
         len(list((runs / "one" / "snapshots").glob("*.hdf5")))
+
+
+def test_each_run_logs_the_poisson_settings_it_used(runs):
+    """One rank runs the case default; two fall back to assembled Gauss-Seidel, and
+    their run.log says so."""
+    one = (runs / "one" / "run.log").read_text()
+    two = (runs / "two" / "run.log").read_text()
+    assert "gravity: multigrid smoother red-black, operators stencil" in one
+    assert "gravity: multigrid smoother gauss-seidel, operators assembled" in two
 
 
 def test_snapshot_of_two_ranks_is_the_whole_hierarchy(runs):

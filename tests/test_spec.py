@@ -137,7 +137,11 @@ def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
     old_smoother = spec.to_dict()
     del old_smoother["grid"]["poisson_smoother"]  # before the key: SSOR sweeps
     assert stored_spec_from_dict(old_smoother).grid.poisson_smoother == "ssor"
-    assert spec.grid.poisson_smoother == "gauss-seidel"
+    assert spec.grid.poisson_smoother == "red-black"
+    old_operator = spec.to_dict()
+    del old_operator["grid"]["poisson_operator"]  # before the key: assembled matrices
+    assert stored_spec_from_dict(old_operator).grid.poisson_operator == "assembled"
+    assert spec.grid.poisson_operator == "stencil"
     named = load_case("bb93", ["grid.poisson_guess=extrapolated"]).to_dict()
     assert stored_spec_from_dict(named).grid.poisson_guess == "extrapolated"
 
