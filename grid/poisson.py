@@ -798,7 +798,8 @@ class NestedPoisson:
         return interpolated_faces(phi_parent, self.geometries[level - 1],
                                   self.geometries[level], self.codes, mirror_z=self.mirror_z)
 
-    def solve(self, rho_levels, t: float | None = None) -> list[np.ndarray]:
+    def solve(self, rho_levels, t: float | None = None,
+              out: list[np.ndarray] | None = None) -> list[np.ndarray]:
         """Potentials of all levels.
 
         Parameters
@@ -807,16 +808,27 @@ class NestedPoisson:
             Density [g cm^-3] per level, shapes ``geometry.shape``.
         t : float, optional
             Time of the densities [s] (extrapolated initial guesses).
+        out : list of numpy.ndarray, optional
+            Arrays (views allowed) of the levels' shapes that receive the potentials,
+            e.g. the active cells of the grid's ``phi``; saves a copy per level.
 
         Returns
         -------
         list of numpy.ndarray
-            Potential [erg g^-1] per level, same shapes (zero mean if periodic).
+            Potential [erg g^-1] per level, same shapes (zero mean if periodic): ``out``
+            when given, else new arrays.
         """
         rho_levels = self._check(rho_levels)
+        if out is not None and [np.shape(o) for o in out] != [r.shape for r in rho_levels]:
+            raise ValueError(f"out: shapes {[np.shape(o) for o in out]}, expected "
+                             f"{[r.shape for r in rho_levels]}")
         for lv, rho in enumerate(rho_levels):
             self.solve_level(lv, rho, t=t)
-        return [p.copy() for p in self.phi]
+        if out is None:
+            return [p.copy() for p in self.phi]
+        for o, p in zip(out, self.phi):
+            o[...] = p
+        return out
 
     def solve_level(self, lv: int, rho: np.ndarray, faces=None,
                     t: float | None = None) -> np.ndarray:

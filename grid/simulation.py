@@ -193,14 +193,16 @@ class GridSimulation(Solver):
             rhos = [np.ascontiguousarray(lev.active("rho")) for lev in self.levels]
             if self.sink_system is not None:
                 rhos = self.sink_system.deposit(self.levels, rhos)
-            phis = (self.poisson.solve(rhos, t=self.t) if self.poisson is not None
-                    else self.gravity(rhos))
+            if self.poisson is not None:
+                self.poisson.solve(rhos, t=self.t,
+                                   out=[lev.active("phi") for lev in self.levels])
+            else:
+                for lev, phi in zip(self.levels, self.gravity(rhos)):
+                    lev.active("phi")[...] = phi
         except PoissonError as exc:
             where, _, detail = str(exc).partition(": ")
             raise NumericalFailure("Poisson solve", where, self.t, self.steps, detail) from None
         self._log_gravity_stats()
-        for lev, phi in zip(self.levels, phis):
-            lev.active("phi")[...] = phi
         fill_ghosts(self.levels, self.boundaries, names=("phi",))
 
     def time_step(self) -> float:

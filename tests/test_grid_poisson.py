@@ -622,6 +622,30 @@ def test_input_validation():
         NestedPoisson(nested(16), G=G, periodic=True)
 
 
+def test_solve_into_given_arrays_is_the_returned_solve():
+    """``out=`` (views into padded arrays, as the grid passes its active cells) receives
+    the potentials the plain solve returns, bit for bit, and nothing else of the padded
+    array changes; ``out`` of the wrong shape is refused before any solve."""
+    gs = nested(16, mirror_z=True)
+    rho = nested_density(gs, sphere)
+    plain = NestedPoisson(gs, G=G)
+    expected = plain.solve(rho)
+    plain.close()
+    padded = [np.full(tuple(n + 4 for n in g.shape), -1.0) for g in gs]
+    views = [p[2:-2, 2:-2, 2:-2] for p in padded]
+    solver = NestedPoisson(gs, G=G)
+    got = solver.solve(rho, out=views)
+    assert all(a is b for a, b in zip(got, views))
+    for p, v, e in zip(padded, views, expected):
+        assert np.array_equal(v, e)
+        ghost = np.ones(p.shape, dtype=bool)
+        ghost[2:-2, 2:-2, 2:-2] = False
+        assert np.all(p[ghost] == -1.0)
+    with pytest.raises(ValueError, match="out: shapes"):
+        solver.solve(rho, out=views[:1])
+    solver.close()
+
+
 def test_scipy_reference_same_solution():
     """scipy CG on the same matrix and b reproduces the multigrid potential.
 
