@@ -14,6 +14,12 @@ VARIANT is one of:
 - ``start-faces``: a child's Dirichlet face potentials stay those of its parent's
   potential at the start of the parent's step during all its substeps (instead of
   being interpolated towards their extrapolation to the end of the parent's step).
+- ``restricted-interior``: the parent's density that a child's ghosts are interpolated
+  from has, under the child, the child's current averages (as in the global step,
+  where the parent under a child is always restricted), instead of the parent's own
+  evolution over its step.
+- ``mid-velocities``: a child's face-velocity ghosts during its sweeps are its parent's
+  at the middle of the child's step instead of at its end.
 - ``end-ghosts``: a child's ghosts and face potentials come from its parent's state at
   the end of the parent's step (weight 1) during all its substeps, instead of being
   interpolated in time.
@@ -31,6 +37,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
+import grid.boundary_kernels as bk  # noqa: E402
 import grid.subcycle as subcycle  # noqa: E402
 
 
@@ -49,10 +58,38 @@ def end_weight(self, k: int, t: float) -> float:
     return 1.0
 
 
+def restricted_interior(self, k: int, name: str, t: float):
+    """The parent's density around child k at time t as in the default, but with the
+    parent cells under the child replaced by the child's current averages (as the
+    global step always has them); other fields as in the default."""
+    src, shift = _default_source(self, k, name, t)
+    if name != "rho":
+        return src, shift
+    child = self.sim.levels[k]
+    src = np.array(src)
+    bk.restrict_density(child.rho, src, child.ratio,
+                        np.asarray(child.start - shift, dtype=np.int64), child.ng)
+    return src, shift
+
+
+_default_source = subcycle.Subcycler._parent_source
+_default_fill = subcycle.Subcycler.fill
+
+
+def mid_velocities(self, k: int, t: float, names=subcycle.FIELDS) -> None:
+    """A child's face-velocity ghosts for its sweeps at the middle of its step instead of
+    at its end; every other fill as in the default."""
+    if k > 0 and tuple(names) == tuple(subcycle.VELOCITIES):
+        t = 0.5 * (self.t[k] + t)
+    _default_fill(self, k, t, names)
+
+
 VARIANTS = {
     "equal-steps": ("nested_dt", equal_step),
     "start-faces": ("_extrapolated_faces", start_faces),
     "end-ghosts": ("_weight", end_weight),
+    "restricted-interior": ("_parent_source", restricted_interior),
+    "mid-velocities": ("fill", mid_velocities),
 }
 
 
