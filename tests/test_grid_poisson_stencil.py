@@ -218,8 +218,9 @@ def test_red_black_v_cycle_is_symmetric_and_solves_the_same_system(name):
 def test_red_black_iterations_do_not_grow():
     """CG + red-black multigrid to rtol 1e-8 (zero guess): 32^3 and 64^3 take the same
     number of iterations to within one (the reduction per V-cycle does not depend on
-    dx), at most 12 each, i.e. a reduction of at most 1e-8^(1/12) = 0.22 per V-cycle
-    (measured 10 and 10, 0.16; Gauss-Seidel 9 and 9)."""
+    dx), at most 10 each: the multigrid's iteration target (docs/poisson.md, the bound
+    of test_grid_poisson.py::test_iterations_do_not_grow). Measured 10 and 10
+    (Gauss-Seidel 9 and 9)."""
     its = []
     for cells in (32, 64):
         solver = NestedPoisson([single(cells)], G=G, smoother="red-black",
@@ -229,4 +230,4 @@ def test_red_black_iterations_do_not_grow():
         solver.close()
         assert stats["smoother"] == "red-black" and stats["rel_residual"] <= 1e-8
         its.append(stats["iterations"])
-    assert max(its) <= 12 and abs(its[1] - its[0]) <= 1, its
+    assert max(its) <= 10 and abs(its[1] - its[0]) <= 1, its
