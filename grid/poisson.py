@@ -746,9 +746,11 @@ class NestedPoisson:
             # the KSPs read the options once, at set-up: remove them at once so that they
             # cannot reach a later solver in the same process
             self._remove_options()
+        # only the stencil operators fall back (red-black with assembled operators is
+        # documented as Gauss-Seidel)
         fallen = sorted({(lv.smoother, lv.operator) for lv in self.levels
-                         if (lv.smoother, lv.operator) != (smoother, operator)
-                         and "stencil" in (operator, lv.operator)})
+                         if operator == "stencil"
+                         and (lv.smoother, lv.operator) != (smoother, operator)})
         for used in fallen:
             log.warning("Poisson: smoother %s with %s operators asked for, %s with %s "
                         "operators used (the stencil operators need one rank and "
