@@ -184,7 +184,8 @@ def test_red_black_v_cycle_is_symmetric_and_solves_the_same_system(name):
     V-cycle is a symmetric preconditioner as CG needs (y.Mx = x.My to 1e-12, the
     round-off bound of the Gauss-Seidel test in test_grid_poisson.py; measured 2e-17 and
     8e-18).  The same colour first both times breaks it (measured 1e-3 and 4e-5,
-    asserted > 1e-6).  The potential agrees with scipy's CG
+    asserted > 1e-6: a million times the symmetric case's bound, so it cannot be
+    round-off).  The potential agrees with scipy's CG
     on the assembled matrix within kappa(A) x 2 rtol (kappa < 1e3 for 32^3, rtol 1e-10)."""
     periodic = name == "periodic"
     g = single(32, mirror_z=not periodic)
