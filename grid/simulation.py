@@ -126,9 +126,6 @@ class GridSimulation(Solver):
         self.reflux = reflux
         if time_scheme not in ("zeus", "second_order"):
             raise ValueError(f"time_scheme = {time_scheme!r}: zeus | second_order")
-        if time_scheme == "second_order" and time_refinement == "subcycle" and len(levels) > 1:
-            raise UserError("grid.time_scheme = 'second_order' needs one step for all levels: "
-                            "use grid.time_refinement = 'global' (or time_scheme 'zeus')")
         self.time_scheme = time_scheme
         #: fraction of the step the source step at its start applies (Strang: the other
         #: half closes the step, with the potential of the new density)

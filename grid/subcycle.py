@@ -39,6 +39,17 @@ of a refined grid applied to the potential; the extrapolated end point (one solv
 level step instead of a second, provisional solve of the parent) is this code's choice
 and is checked by the collapse comparison of docs/grid.md.
 The base level's faces come from its multipole expansion at each of its solves.
+
+With ``grid.time_scheme = "second_order"`` every level's step is the Strang-split step
+of the global scheme (half a source step, the transport with half-step mass fluxes,
+the level's Poisson solve after its synchronisation, the other half source step).
+Then the states a level stores at the ends of its step are synchronous, except that
+while its children run the closing half kick is not made yet: the end point of the
+children's velocity interpolation is the transported velocity plus the opening half
+kick once more (the closing half kick with the start-of-step accelerations, an O(dt^2)
+difference).  A child's transport ghosts are the parent's velocity interpolated to the
+start of the child's step plus the parent's half kick scaled to half the child's step,
+the half-kicked velocity the global second-order step gives its children.
 """
 
 from __future__ import annotations
@@ -50,7 +61,7 @@ import numpy as np
 
 from . import boundary_kernels as bk
 from .ghosts import _touches, fill_ghosts, fill_level
-from .levels import VELOCITIES, Level
+from .levels import STAGGER, VELOCITIES, Level
 from .operators import source_step, sweep_order, transport_sweep
 
 FIELDS = ("rho", "vx", "vy", "vz", "phi")
@@ -116,6 +127,9 @@ class Subcycler:
         #: child faces at the start of the parent's previous step, and that time
         self.faces_prev: list[tuple | None] = [None] * n
         self.t_prev = [sim.t] * n
+        #: per parent: its opening half kick of the face velocities around the child
+        #: (second-order scheme only; None otherwise)
+        self.half_kick: list[dict[str, np.ndarray] | None] = [None] * n
         self.acc_parent: list[dict | None] = [None] * n
         self.acc_child: list[dict | None] = [None] * n
         self.cells_updated = 0
@@ -139,6 +153,20 @@ class Subcycler:
         lo, hi = self.boxes[k]
         return tuple(slice(a, b) for a, b in zip(lo, hi))
 
+    def _owned(self, k: int, stagger: int) -> np.ndarray:
+        """1 where level k's box (:meth:`_box`) holds a value the level's own step sets
+        (an active cell; for a face-centred field not the boundary faces, which its
+        ghost fill sets), 0 elsewhere; shape of the box."""
+        lev = self.sim.levels[k]
+        lo, hi = self.boxes[k]
+        axes = []
+        for a in range(3):
+            idx = np.arange(lo[a], hi[a])
+            first = lev.ng + (1 if a == stagger else 0)
+            axes.append((idx >= first) & (idx < lev.ng + lev.n[a]))
+        return (axes[0][:, None, None] & axes[1][None, :, None]
+                & axes[2][None, None, :]).astype(np.float64)
+
     # --- time interpolation ---------------------------------------------------------------
     def _weight(self, k: int, t: float) -> float:
         """Weight of level k's new state at time t within its current step."""
@@ -147,19 +175,31 @@ class Subcycler:
             return 1.0
         return min(max((t - self.t_old[k]) / span, 0.0), 1.0)
 
-    def _parent_source(self, k: int, name: str, t: float):
-        """(array, corner shift) of parent k - 1's field ``name`` at time t around child k."""
+    def _parent_source(self, k: int, name: str, t: float, kick: float = 0.0):
+        """(array, corner shift) of parent k - 1's field ``name`` at time t around child k.
+
+        ``kick``: for a velocity with the second-order scheme, the fraction of the
+        parent's opening half kick added to it (the children's transport ghosts)."""
         p = k - 1
         arr = getattr(self.sim.levels[p], name)
         w = self._weight(p, t)
-        if w >= 1.0:
-            return arr, 0
+        half = self.half_kick[p].get(name) if self.half_kick[p] is not None else None
+        if half is None:
+            if w >= 1.0:
+                return arr, 0
+            sl = self._sl(p)
+            old = self.old[p][name]
+            return np.ascontiguousarray(old + w * (arr[sl] - old)), self.boxes[p][0]
+        # end point: the transported velocity with a closing half kick estimated by the
+        # opening one (the closing half kick comes after the children)
         sl = self._sl(p)
         old = self.old[p][name]
-        return np.ascontiguousarray(old + w * (arr[sl] - old)), self.boxes[p][0]
+        new = arr[sl] + half
+        return np.ascontiguousarray(old + w * (new - old) + kick * half), self.boxes[p][0]
 
-    def fill(self, k: int, t: float, names=FIELDS) -> None:
-        """Ghosts of level k at time t: physical on the base, else from the parent at t."""
+    def fill(self, k: int, t: float, names=FIELDS, kick: float = 0.0) -> None:
+        """Ghosts of level k at time t: physical on the base, else from the parent at t
+        (``kick``: see :meth:`_parent_source`)."""
         sim = self.sim
         lev = sim.levels[k]
         base = sim.levels[0]
@@ -167,7 +207,7 @@ class Subcycler:
             if k == 0:
                 fill_level(lev, base, name, sim.boundaries)
                 continue
-            src, shift = self._parent_source(k, name, t)
+            src, shift = self._parent_source(k, name, t, kick if name in VELOCITIES else 0.0)
             fill_level(lev, base, name, sim.boundaries, src, lev.corner - shift)
 
     # --- gravity --------------------------------------------------------------------------
@@ -271,17 +311,29 @@ class Subcycler:
             self.t_old[k] = t0
             self.acc_parent[k] = {}
             self.acc_child[k + 1] = {}
-        source_step(lev, dt, sim.eos, sim.heat[k], sim.viscosity)
+        second = sim.opening_kick != 1.0
+        if second and has_child:
+            before = {name: np.array(getattr(lev, name)[sl]) for name in VELOCITIES}
+        source_step(lev, sim.opening_kick * dt, sim.eos, sim.heat[k], sim.viscosity)
+        if second and has_child:
+            self.half_kick[k] = {name: (getattr(lev, name)[sl] - before[name])
+                                 * self._owned(k, STAGGER[name]) for name in VELOCITIES}
         tb = time.perf_counter()
         sim.timing["source_seconds"] += tb - ta
+        if second and k > 0:
+            # the parent's half-kicked velocity: at the step's start plus its half kick
+            # over half this step (the global second-order step's ghosts)
+            t_vel, kick = t0, dt / (self.t[k - 1] - self.t_old[k - 1])
+        else:
+            t_vel, kick = t_end, 0.0
         for m, axis in enumerate(sweep_order(self.steps[k])):
             if k > 0:
                 if m > 0:
                     self.fill(k, t0 + dt * m / 3.0, names=("rho",))
-                self.fill(k, t_end, names=VELOCITIES)
+                self.fill(k, t_vel, names=VELOCITIES, kick=kick)
             else:
                 self.fill(0, t_end, names=VELOCITIES if m == 0 else ("rho", *VELOCITIES))
-            out = transport_sweep(lev, axis, dt)
+            out = transport_sweep(lev, axis, dt, sim.compression)
             if k == 0:
                 sim.mass_outflow += out * (2.0 if sim.mirror else 1.0)
             if k > 0:
@@ -310,11 +362,29 @@ class Subcycler:
             td = time.perf_counter()
             self._synchronise(k)
             self.old[k] = None
+            self.half_kick[k] = None
             sim.timing["transport_seconds"] += time.perf_counter() - td
         self.solve_phi(k)
+        if second:
+            self._closing_kick(k, dt)
         te = time.perf_counter()
         self.fill(k, t_end)
         sim.timing["transport_seconds"] += time.perf_counter() - te
+
+    def _closing_kick(self, k: int, dt: float) -> None:
+        """The second half source step of level k with the potential just solved; the
+        faces under its child get the child's (already kicked) velocities back."""
+        sim = self.sim
+        lev = sim.levels[k]
+        ta = time.perf_counter()
+        self.fill(k, self.t[k], names=("rho", *VELOCITIES))  # the pressures read them
+        source_step(lev, (1.0 - sim.opening_kick) * dt, sim.eos, sim.heat[k], sim.viscosity)
+        if k + 1 < len(sim.levels):
+            child = sim.levels[k + 1]
+            for ax, name in enumerate(VELOCITIES):
+                bk.restrict_velocity(getattr(child, name), child.rho, getattr(lev, name),
+                                     lev.rho, ax, child.ratio, child.start, child.ng)
+        sim.timing["source_seconds"] += time.perf_counter() - ta
 
     # --- reflux ---------------------------------------------------------------------------
     def _planes(self, lev: Level, axis: int, index: int, lo_t, hi_t, interior: bool):

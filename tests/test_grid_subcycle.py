@@ -14,11 +14,12 @@ from cases.eos import eos_params
 from grid.simulation import GridSimulation
 
 
-def make_sim(spec, levels, mode="subcycle", courant=0.5):
+def make_sim(spec, levels, mode="subcycle", courant=0.5, **kwargs):
     bz = "reflect" if spec.grid.mirror_z else "outflow"
     return GridSimulation(levels, eos_params(spec), courant=courant, viscosity=0.1,
                           boundaries=(("outflow", "outflow"), ("outflow", "outflow"),
-                                      (bz, "outflow")), g_const=0.0, time_refinement=mode)
+                                      (bz, "outflow")), g_const=0.0, time_refinement=mode,
+                          **kwargs)
 
 
 def test_uniform_medium_stays_at_rest():
@@ -145,6 +146,33 @@ def test_subcycled_pulse_converges_to_the_global_step():
 
     def run(mode, courant):
         sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant)
+        while sim.t < t_end:
+            sim.step(t_end)
+        return [np.array(lev.active("rho")) for lev in sim.levels]
+
+    ref = run("global", 0.05)
+    coarse, fine = run("subcycle", 0.5), run("subcycle", 0.125)
+    for k, r in enumerate(ref):
+        e_coarse = (np.abs(coarse[k] - r) / r.max()).mean()
+        e_fine = (np.abs(fine[k] - r) / r.max()).mean()
+        print(k, e_coarse, e_fine)
+        assert e_fine < 0.5 * e_coarse
+
+
+def test_second_order_subcycled_pulse_converges_to_the_global_step():
+    """The pulse above with grid.time_scheme = second_order on every level, against the
+    global second-order step at Courant 0.05: the mean density error of every level falls
+    at least by half when the Courant number goes from 0.5 to 0.125 (the bound of the
+    ZEUS test above).  Both refluxes the mass only, so that the spatial scheme at the
+    level boundaries is the same and what is left is the time coupling (measured 0.22 /
+    0.24 / 0.24 on levels 0 / 1 / 2: 3.1e-3 / 3.1e-3 / 1.4e-3 at 0.5, 6.9e-4 / 7.4e-4 /
+    3.2e-4 at 0.125)."""
+    spec = small_spec()
+    t_end = 1.0e12
+
+    def run(mode, courant):
+        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant,
+                       time_scheme="second_order", reflux="mass")
         while sim.t < t_end:
             sim.step(t_end)
         return [np.array(lev.active("rho")) for lev in sim.levels]

@@ -33,7 +33,6 @@ from test_grid_jeans import AMP, RHO0, N, jeans_length, run_mode  # noqa: E402
 
 from cases.derived import free_fall_time, rho0  # noqa: E402
 from cases.eos import isothermal  # noqa: E402
-from cases.errors import UserError  # noqa: E402
 from cases.geometry import LevelGeometry  # noqa: E402
 from cases.spec import load_case  # noqa: E402
 from cases.units import G  # noqa: E402
@@ -160,8 +159,15 @@ def test_second_order_jeans_growth_rate():
     assert abs(rates["zeus"]) > bound
 
 
-def test_second_order_refuses_subcycling():
-    spec = load_case("uniform_collapse", [*REDUCED, "grid.time_scheme=second_order",
-                                          "grid.time_refinement=subcycle"])
-    with pytest.raises(UserError, match="time_scheme"):
-        build_solver(spec)
+@pytest.mark.parametrize("scheme, second_order", [("zeus", False), ("second_order", True)])
+def test_subcycled_uniform_collapse_order(scheme, second_order):
+    """The free-fall test above with time refinement (grid.time_refinement = subcycle):
+    the base level takes its own, larger steps.  The second-order step per level keeps
+    the observed order above ORDER_THRESHOLD; the subcycled ZEUS step stays first order
+    (below it), so the test separates the two."""
+    e = [collapse_errors([*REDUCED, f"grid.time_scheme={scheme}",
+                          "grid.time_refinement=subcycle", f"grid.courant={c}"])[0]
+         for c in (0.5, 0.25)]
+    order = math.log2(e[0] / e[1])
+    print(f"{scheme}, subcycled: worst errors {e}, order {order:.2f}")
+    assert (order > ORDER_THRESHOLD) == second_order

@@ -44,9 +44,11 @@ def module(solver):
 @pytest.mark.parametrize("solver, extra", [("sph", []), ("grid", []),
                                            ("grid", ["grid.time_refinement=subcycle"]),
                                            ("grid", ["grid.time_scheme=second_order"]),
+                                           ("grid", ["grid.time_scheme=second_order",
+                                                     "grid.time_refinement=subcycle"]),
                                            ("grid", ["grid.poisson_guess=extrapolated"])],
                          ids=["sph", "grid", "grid-subcycle", "grid-second-order",
-                              "grid-extrapolated-guess"])
+                              "grid-second-order-subcycle", "grid-extrapolated-guess"])
 def test_stop_and_resume_is_bitwise_identical(tmp_path, solver, extra):
     case, overrides, until = CASES[solver]
     spec = load_case(case, overrides + extra)
