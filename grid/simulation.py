@@ -72,6 +72,15 @@ JEANS_CHECK_EVERY = 10
 
 Gravity = Callable[[list[np.ndarray]], list[np.ndarray]]
 
+#: reported once by a subcycled run with the ZEUS step (docs/grid.md, "The base step and
+#: the time scheme")
+SUBCYCLED_ZEUS_NOTE = (
+    "time refinement with the first-order ZEUS step: every level makes the scheme's "
+    "first-order time error at its own step, the base level's up to output.every (bb93 "
+    "at output.every = 0.01 runs 0.002-0.005 t_ff ahead of the global step); "
+    "grid.time_scheme = 'second_order' removes it")
+
+
 class GridSimulation(Solver):
     """Nested-grid hydro state and its time stepping (the solver interface of cases.solver).
 
@@ -164,6 +173,8 @@ class GridSimulation(Solver):
         self._poisson_setup_logged = False
         self._jeans: dict[str, float] = {}
         self._events: list[str] = []
+        if time_refinement == "subcycle" and time_scheme == "zeus" and len(levels) > 1:
+            self._report(SUBCYCLED_ZEUS_NOTE)
         self.poisson = None  # the NestedPoisson behind ``gravity`` (warm start in checkpoints)
         #: wall seconds spent in each part of the steps so far (whole-run profile)
         self.timing = {"time_step_seconds": 0.0, "source_seconds": 0.0,

@@ -184,3 +184,18 @@ def test_second_order_subcycled_pulse_converges_to_the_global_step():
         e_fine = (np.abs(fine[k] - r) / r.max()).mean()
         print(k, e_coarse, e_fine)
         assert e_fine < 0.5 * e_coarse
+
+
+def test_subcycled_zeus_reports_its_first_order_base_step():
+    """The guard of the subcycled ZEUS step's failure mode (docs/grid.md, "The base step
+    and the time scheme"): one event at the start of a subcycled ZEUS run; none with the
+    second-order step or the global step."""
+    from grid.simulation import SUBCYCLED_ZEUS_NOTE
+
+    spec = small_spec()
+    for mode, scheme, expected in (("subcycle", "zeus", [SUBCYCLED_ZEUS_NOTE]),
+                                   ("subcycle", "second_order", []), ("global", "zeus", [])):
+        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, time_scheme=scheme)
+        assert sim.events() == expected
+        sim.step(np.inf)
+        assert sim.events() == []
