@@ -25,9 +25,19 @@ def fill_level(lev: Level, base: Level, name: str, boundaries, parent=None,
     if parent is not None:
         # the reflecting sides are filled below, over every column: not prolonged
         bk.prolong_ghosts(parent, arr, stag, lev.ratio, corner, lev.ng, reflected)
+    fill_sides(lev, name, boundaries, np.ones((3, 2), np.bool_) if parent is None
+               else reflected)
+
+
+def fill_sides(lev: Level, name: str, boundaries, sides: np.ndarray) -> None:
+    """The physical boundary condition of field ``name`` on the ``sides`` (3, 2) of
+    ``lev`` (all six on the base; the mirror plane on a finer level): their ghosts
+    follow the level's active values."""
+    arr = getattr(lev, name)
+    stag = STAGGER[name]
     for ax in range(3):
         for s, (side, kind) in enumerate(zip(("lower", "upper"), boundaries[ax])):
-            if parent is None or reflected[ax, s]:
+            if sides[ax, s]:
                 bk.fill_physical(arr, ax, lev.ng, side, kind, stag == ax)
 
 

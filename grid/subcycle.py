@@ -60,7 +60,7 @@ import time
 import numpy as np
 
 from . import boundary_kernels as bk
-from .ghosts import _touches, fill_ghosts, fill_level
+from .ghosts import _touches, fill_ghosts, fill_level, fill_sides, reflected_sides
 from .levels import STAGGER, VELOCITIES, Level
 from .operators import source_step, sweep_order, transport_sweep
 
@@ -326,11 +326,21 @@ class Subcycler:
             t_vel, kick = t0, dt / (self.t[k - 1] - self.t_old[k - 1])
         else:
             t_vel, kick = t_end, 0.0
+        if k > 0:
+            # the velocity ghosts of all three sweeps; of them a sweep writes only the
+            # lower boundary face planes, which are put back before the next
+            self.fill(k, t_vel, names=VELOCITIES, kick=kick)
+            faces = {name: np.array(_lower_face(getattr(lev, name), name, lev.ng))
+                     for name in VELOCITIES}
+            mirrored = reflected_sides(lev, sim.levels[0], sim.boundaries)
         for m, axis in enumerate(sweep_order(self.steps[k])):
             if k > 0:
                 if m > 0:
                     self.fill(k, t0 + dt * m / 3.0, names=("rho",))
-                self.fill(k, t_vel, names=VELOCITIES, kick=kick)
+                    for name, plane in faces.items():
+                        _lower_face(getattr(lev, name), name, lev.ng)[...] = plane
+                        # a mirror plane's ghosts follow the active values
+                        fill_sides(lev, name, sim.boundaries, mirrored)
             else:
                 self.fill(0, t_end, names=VELOCITIES if m == 0 else ("rho", *VELOCITIES))
             out = transport_sweep(lev, axis, dt, sim.compression)
@@ -516,6 +526,11 @@ class Subcycler:
             if f"faces_{c}_0" in arrays:
                 self.faces_old[c] = tuple(np.asarray(arrays[f"faces_{c}_{f}"], dtype=np.float64)
                                           for f in range(6))
+
+
+def _lower_face(arr: np.ndarray, name: str, ng: int) -> np.ndarray:
+    """View of the plane of face-centred field ``name`` on its lower boundary face."""
+    return np.moveaxis(arr, STAGGER[name], 0)[ng]
 
 
 def _index(axis: int, d_index: int, transverse, origin) -> tuple:
