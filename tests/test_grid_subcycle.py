@@ -134,54 +134,44 @@ def test_mirror_matches_full_domain():
             assert np.max(np.abs(a - lh.active(name))) <= 1e-8 * np.max(np.abs(getattr(lf, name)))
 
 
-def test_subcycled_pulse_converges_to_the_global_step():
-    """The subcycled and the global-step evolutions differ by time-discretisation error
-    only: against a global-step run at Courant 0.05 (the reference), the subcycled run's
-    mean density error on every level falls at least by half when the Courant number
-    goes from 0.5 to 0.125 (a consistent first-order-in-time coupling gives a factor 4;
-    measured 0.23 / 0.30 / 0.19 on levels 0 / 1 / 2: mean errors 8.2e-3 / 1.7e-2 / 2.5e-2
-    at 0.5 and 1.9e-3 / 5.3e-3 / 4.6e-3 at 0.125)."""
+def pulse_errors(**kwargs):
+    """Mean density error per level of the subcycled pulse at Courant 0.5 and 0.125
+    against a global-step run at Courant 0.05 (the reference), all with ``kwargs``."""
     spec = small_spec()
     t_end = 1.0e12
 
     def run(mode, courant):
-        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant)
+        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant, **kwargs)
         while sim.t < t_end:
             sim.step(t_end)
         return [np.array(lev.active("rho")) for lev in sim.levels]
 
     ref = run("global", 0.05)
     coarse, fine = run("subcycle", 0.5), run("subcycle", 0.125)
-    for k, r in enumerate(ref):
-        e_coarse = (np.abs(coarse[k] - r) / r.max()).mean()
-        e_fine = (np.abs(fine[k] - r) / r.max()).mean()
+    return [((np.abs(c - r) / r.max()).mean(), (np.abs(f - r) / r.max()).mean())
+            for c, f, r in zip(coarse, fine, ref)]
+
+
+def test_subcycled_pulse_converges_to_the_global_step():
+    """The subcycled and the global-step evolutions differ by time-discretisation error
+    only: the subcycled run's mean density error on every level (pulse_errors) falls at
+    least by half when the Courant number goes from 0.5 to 0.125 (a consistent
+    first-order-in-time coupling gives a factor 4; measured 0.23 / 0.32 / 0.16 on levels
+    0 / 1 / 2: mean errors 6.3e-3 / 1.3e-2 / 1.7e-2 at 0.5 and 1.4e-3 / 4.3e-3 / 2.7e-3
+    at 0.125)."""
+    for k, (e_coarse, e_fine) in enumerate(pulse_errors()):
         print(k, e_coarse, e_fine)
         assert e_fine < 0.5 * e_coarse
 
 
 def test_second_order_subcycled_pulse_converges_to_the_global_step():
-    """The pulse above with grid.time_scheme = second_order on every level, against the
-    global second-order step at Courant 0.05: the mean density error of every level falls
-    at least by half when the Courant number goes from 0.5 to 0.125 (the bound of the
-    ZEUS test above).  Both refluxes the mass only, so that the spatial scheme at the
-    level boundaries is the same and what is left is the time coupling (measured 0.22 /
-    0.24 / 0.24 on levels 0 / 1 / 2: 3.1e-3 / 3.1e-3 / 1.4e-3 at 0.5, 6.9e-4 / 7.4e-4 /
-    3.2e-4 at 0.125)."""
-    spec = small_spec()
-    t_end = 1.0e12
-
-    def run(mode, courant):
-        sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), mode, courant,
-                       time_scheme="second_order", reflux="mass")
-        while sim.t < t_end:
-            sim.step(t_end)
-        return [np.array(lev.active("rho")) for lev in sim.levels]
-
-    ref = run("global", 0.05)
-    coarse, fine = run("subcycle", 0.5), run("subcycle", 0.125)
-    for k, r in enumerate(ref):
-        e_coarse = (np.abs(coarse[k] - r) / r.max()).mean()
-        e_fine = (np.abs(fine[k] - r) / r.max()).mean()
+    """The same with grid.time_scheme = second_order on every level, against the global
+    second-order step, with the bound of the ZEUS test above.  Both reflux the mass
+    only, so that the spatial scheme at the level boundaries is the same and what is
+    left is the time coupling (measured 0.22 / 0.24 / 0.24 on levels 0 / 1 / 2: 3.1e-3 /
+    3.1e-3 / 1.4e-3 at 0.5, 6.9e-4 / 7.4e-4 / 3.2e-4 at 0.125)."""
+    for k, (e_coarse, e_fine) in enumerate(pulse_errors(time_scheme="second_order",
+                                                        reflux="mass")):
         print(k, e_coarse, e_fine)
         assert e_fine < 0.5 * e_coarse
 
