@@ -29,11 +29,13 @@ def fill_level(lev: Level, base: Level, name: str, boundaries, parent=None,
                else reflected)
 
 
-def fill_sides(lev: Level, name: str, boundaries, sides: np.ndarray) -> None:
+def fill_sides(lev: Level, name: str, boundaries, sides: np.ndarray,
+               arr: np.ndarray | None = None) -> None:
     """The physical boundary condition of field ``name`` on the ``sides`` (3, 2) of
     ``lev`` (all six on the base; the mirror plane on a finer level): their ghosts
-    follow the level's active values."""
-    arr = getattr(lev, name)
+    follow the level's active values.  ``arr``: an array of the field's shape to fill
+    instead of the level's own."""
+    arr = getattr(lev, name) if arr is None else arr
     stag = STAGGER[name]
     for ax in range(3):
         for s, (side, kind) in enumerate(zip(("lower", "upper"), boundaries[ax])):

@@ -153,6 +153,24 @@ class Subcycler:
         lo, hi = self.boxes[k]
         return tuple(slice(a, b) for a, b in zip(lo, hi))
 
+    def _half_kick(self, k: int, before: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Level k's opening half kick on its box around the child: the change of the
+        velocities the level's step sets, and on the sides where the level's ghosts
+        follow its own values (the base's boundaries, a mirror plane) the boundary
+        condition applied to it, as the ghosts of the kicked state would have it."""
+        sim = self.sim
+        lev = sim.levels[k]
+        sl = self._sl(k)
+        sides = (np.ones((3, 2), np.bool_) if k == 0
+                 else reflected_sides(lev, sim.levels[0], sim.boundaries))
+        out = {}
+        for name in VELOCITIES:
+            full = np.zeros_like(getattr(lev, name))
+            full[sl] = (getattr(lev, name)[sl] - before[name]) * self._owned(k, STAGGER[name])
+            fill_sides(lev, name, sim.boundaries, sides, full)
+            out[name] = full[sl]
+        return out
+
     def _owned(self, k: int, stagger: int) -> np.ndarray:
         """1 where level k's box (:meth:`_box`) holds a value the level's own step sets
         (an active cell; for a face-centred field not the boundary faces, which its
@@ -316,8 +334,7 @@ class Subcycler:
             before = {name: np.array(getattr(lev, name)[sl]) for name in VELOCITIES}
         source_step(lev, sim.opening_kick * dt, sim.eos, sim.heat[k], sim.viscosity)
         if second and has_child:
-            self.half_kick[k] = {name: (getattr(lev, name)[sl] - before[name])
-                                 * self._owned(k, STAGGER[name]) for name in VELOCITIES}
+            self.half_kick[k] = self._half_kick(k, before)
         tb = time.perf_counter()
         sim.timing["source_seconds"] += tb - ta
         if second and k > 0:

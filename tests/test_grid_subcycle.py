@@ -8,6 +8,7 @@ reasons (round-off of sums over ~1e4 cells, limiter switches amplifying round-of
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_grid_nested import _pulse, _swirl, hierarchy, small_spec
 
 from cases.eos import eos_params
@@ -22,12 +23,17 @@ def make_sim(spec, levels, mode="subcycle", courant=0.5, **kwargs):
                           **kwargs)
 
 
-def test_uniform_medium_stays_at_rest():
+SCHEMES = pytest.mark.parametrize("scheme", ["zeus", "second_order"])
+
+
+@SCHEMES
+def test_uniform_medium_stays_at_rest(scheme):
     """Interpolation in time of a state that does not change is exact: rest stays rest
-    (the same 1e-13 / 1e-12 c_s bounds as the global step)."""
+    (the same 1e-13 / 1e-12 c_s bounds as the global step), with either time scheme."""
     spec = small_spec()
     rho0 = 3.8e-18
-    sim = make_sim(spec, hierarchy(spec, lambda x, y, z: np.full(x.shape, rho0)))
+    sim = make_sim(spec, hierarchy(spec, lambda x, y, z: np.full(x.shape, rho0)),
+                   time_scheme=scheme)
     for _ in range(10):
         sim.step(np.inf)
     assert sim.subcycler.last_counts[1] > 1  # the levels did subcycle
@@ -54,12 +60,13 @@ def test_levels_take_their_own_steps():
     assert "level 2" in sim.dt_min_where()
 
 
-def test_mass_conserved_with_reflux():
+@SCHEMES
+def test_mass_conserved_with_reflux(scheme):
     """A rotating pressure pulse crossing two level boundaries, levels subcycled: mass
     (counted once, plus what left the box) is conserved to round-off (bound 1e-12 as for
-    the global step: ~1e4-term sums)."""
+    the global step: ~1e4-term sums), with either time scheme."""
     spec = small_spec()
-    sim = make_sim(spec, hierarchy(spec, _pulse, _swirl))
+    sim = make_sim(spec, hierarchy(spec, _pulse, _swirl), time_scheme=scheme)
     m0 = sim.diagnostics()["mass"]
     for _ in range(30):
         sim.step(np.inf)
@@ -116,13 +123,14 @@ def test_mass_only_reflux_keeps_mass_and_leaves_the_velocities():
     assert changed["mass_momentum"] > 0
 
 
-def test_mirror_matches_full_domain():
-    """mirror_z half = the z >= 0 half of the full domain, with subcycling (bound 1e-8 as
-    for the global step; measured 1.3e-15 after 4 steps)."""
+@SCHEMES
+def test_mirror_matches_full_domain(scheme):
+    """mirror_z half = the z >= 0 half of the full domain, with subcycling and either time
+    scheme (bound 1e-8 as for the global step; measured 1.3e-15 after 4 steps)."""
     full_spec = small_spec()
     half_spec = small_spec("grid.mirror_z=true")
-    full = make_sim(full_spec, hierarchy(full_spec, _pulse, _swirl))
-    half = make_sim(half_spec, hierarchy(half_spec, _pulse, _swirl))
+    full = make_sim(full_spec, hierarchy(full_spec, _pulse, _swirl), time_scheme=scheme)
+    half = make_sim(half_spec, hierarchy(half_spec, _pulse, _swirl), time_scheme=scheme)
     for _ in range(8):
         t = full.t + 3.0 * full.time_step()
         full.step(t)
