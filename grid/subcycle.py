@@ -155,14 +155,19 @@ class Subcycler:
 
     def _half_kick(self, k: int, before: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Level k's opening half kick on its box around the child: the change of the
-        velocities the level's step sets, and on the sides where the level's ghosts
-        follow its own values (the base's boundaries, a mirror plane) the boundary
-        condition applied to it, as the ghosts of the kicked state would have it."""
+        velocities the level's step sets, and on the sides where the level's ghosts are a
+        linear image of its own values (a mirror plane; a periodic side of the base) the
+        boundary condition applied to it, as the ghosts of the kicked state would have
+        it.  Elsewhere the ghosts carry no half kick (an outflow side's clamp is not
+        linear; a finer level's ghosts come from its parent's estimate)."""
         sim = self.sim
         lev = sim.levels[k]
         sl = self._sl(k)
-        sides = (np.ones((3, 2), np.bool_) if k == 0
-                 else reflected_sides(lev, sim.levels[0], sim.boundaries))
+        if k == 0:
+            sides = np.array([[kind in ("reflect", "periodic") for kind in pair]
+                              for pair in sim.boundaries], dtype=np.bool_)
+        else:
+            sides = reflected_sides(lev, sim.levels[0], sim.boundaries)
         out = {}
         for name in VELOCITIES:
             full = np.zeros_like(getattr(lev, name))
