@@ -130,6 +130,8 @@ class Subcycler:
         #: per parent: its opening half kick of the face velocities around the child
         #: (second-order scheme only; None otherwise)
         self.half_kick: list[dict[str, np.ndarray] | None] = [None] * n
+        self._work: dict[tuple[int, str], np.ndarray] = {}
+        self._masks: dict[tuple[int, int], np.ndarray] = {}
         self.acc_parent: list[dict | None] = [None] * n
         self.acc_child: list[dict | None] = [None] * n
         self.cells_updated = 0
@@ -170,16 +172,23 @@ class Subcycler:
             sides = reflected_sides(lev, sim.levels[0], sim.boundaries)
         out = {}
         for name in VELOCITIES:
-            full = np.zeros_like(getattr(lev, name))
+            # a level-shaped work array, zero outside the box (and so in every ghost the
+            # boundary condition fills from outside it), kept between steps
+            full = self._work.get((k, name))
+            if full is None:
+                full = self._work[(k, name)] = np.zeros_like(getattr(lev, name))
             full[sl] = (getattr(lev, name)[sl] - before[name]) * self._owned(k, STAGGER[name])
             fill_sides(lev, name, sim.boundaries, sides, full)
-            out[name] = full[sl]
+            out[name] = np.array(full[sl])
         return out
 
     def _owned(self, k: int, stagger: int) -> np.ndarray:
         """1 where level k's box (:meth:`_box`) holds a value the level's own step sets
         (an active cell; for a face-centred field not the boundary faces, which its
-        ghost fill sets), 0 elsewhere; shape of the box."""
+        ghost fill sets), 0 elsewhere; shape of the box (computed once per level and
+        stagger axis)."""
+        if (k, stagger) in self._masks:
+            return self._masks[(k, stagger)]
         lev = self.sim.levels[k]
         lo, hi = self.boxes[k]
         axes = []
@@ -187,8 +196,10 @@ class Subcycler:
             idx = np.arange(lo[a], hi[a])
             first = lev.ng + (1 if a == stagger else 0)
             axes.append((idx >= first) & (idx < lev.ng + lev.n[a]))
-        return (axes[0][:, None, None] & axes[1][None, :, None]
+        mask = (axes[0][:, None, None] & axes[1][None, :, None]
                 & axes[2][None, None, :]).astype(np.float64)
+        self._masks[(k, stagger)] = mask
+        return mask
 
     # --- time interpolation ---------------------------------------------------------------
     def _weight(self, k: int, t: float) -> float:
