@@ -138,7 +138,8 @@ class Grid:
     mirror_z: bool = _f(False, "", "equatorial mirror symmetry (solve z >= 0 only)",
                         kind=bool)
     time_refinement: str = _f("global", "", "global (one step for all levels) | subcycle "
-                              "(each level its own step, docs/grid.md)", kind=str,
+                              "(each level its own step; with time_scheme second_order to "
+                              "keep the global step's collapse, docs/grid.md)", kind=str,
                               choices=("global", "subcycle"))
     reflux: str = _f("mass_momentum", "", "what the subcycled step refluxes at level "
                      "boundaries: mass_momentum (the mass and the transverse momenta) | "
