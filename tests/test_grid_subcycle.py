@@ -197,3 +197,24 @@ def test_subcycled_zeus_reports_its_first_order_base_step():
         assert sim.events() == expected
         sim.step(np.inf)
         assert sim.events() == []
+
+
+@pytest.mark.parametrize("variant", ["equal-steps", "start-faces", "end-ghosts",
+                                     "restricted-interior", "mid-velocities"])
+def test_subcycle_variants_tool_runs(tmp_path, variant):
+    """tools/subcycle_variants.py (the diagnostics of docs/grid.md) still fits the
+    subcycled step's methods: each variant runs a small subcycled case to its end."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(root / "tools" / "subcycle_variants.py"), variant, "run",
+           "bb93", "--solver", "grid", "--set", "grid.levels=1", "--set",
+           "grid.base_cells=16", "--set", "grid.sub_nx=16", "--set", "grid.sub_ny=16",
+           "--set", "grid.sub_nz=16", "--set", "grid.mirror_z=true", "--set",
+           "grid.time_refinement=subcycle", "--until", "0.02", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "series.nc").exists()

@@ -58,11 +58,11 @@ def end_weight(self, k: int, t: float) -> float:
     return 1.0
 
 
-def restricted_interior(self, k: int, name: str, t: float):
+def restricted_interior(self, k: int, name: str, t: float, kick: float = 0.0):
     """The parent's density around child k at time t as in the default, but with the
     parent cells under the child replaced by the child's current averages (as the
     global step always has them); other fields as in the default."""
-    src, shift = _default_source(self, k, name, t)
+    src, shift = _default_source(self, k, name, t, kick)
     if name != "rho":
         return src, shift
     child = self.sim.levels[k]
@@ -76,12 +76,12 @@ _default_source = subcycle.Subcycler._parent_source
 _default_fill = subcycle.Subcycler.fill
 
 
-def mid_velocities(self, k: int, t: float, names=subcycle.FIELDS) -> None:
+def mid_velocities(self, k: int, t: float, names=subcycle.FIELDS, kick: float = 0.0) -> None:
     """A child's face-velocity ghosts for its sweeps at the middle of its step instead of
-    at its end; every other fill as in the default."""
+    at its end; every other fill as in the default (ZEUS step)."""
     if k > 0 and tuple(names) == tuple(subcycle.VELOCITIES):
         t = 0.5 * (self.t[k] + t)
-    _default_fill(self, k, t, names)
+    _default_fill(self, k, t, names, kick)
 
 
 VARIANTS = {
