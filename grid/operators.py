@@ -132,9 +132,15 @@ def restrict(levels: list[Level]) -> None:
     for k in range(len(levels) - 1, 0, -1):
         child, parent = levels[k], levels[k - 1]
         bk.restrict_density(child.rho, parent.rho, child.ratio, child.start, child.ng)
-        for ax, name in enumerate(VELOCITIES):
-            bk.restrict_velocity(getattr(child, name), child.rho, getattr(parent, name),
-                                 parent.rho, ax, child.ratio, child.start, child.ng)
+        restrict_velocities(child, parent)
+
+
+def restrict_velocities(child: Level, parent: Level) -> None:
+    """Parent faces strictly inside the child get the child's mean face momentum divided
+    by the parent's face density (the parent's density under the child restricted)."""
+    for ax, name in enumerate(VELOCITIES):
+        bk.restrict_velocity(getattr(child, name), child.rho, getattr(parent, name),
+                             parent.rho, ax, child.ratio, child.start, child.ng)
 
 
 def sweep_order(step_index: int) -> tuple[int, int, int]:

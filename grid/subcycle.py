@@ -62,7 +62,7 @@ import numpy as np
 from . import boundary_kernels as bk
 from .ghosts import _touches, fill_ghosts, fill_level, fill_sides, reflected_sides
 from .levels import STAGGER, VELOCITIES, Level
-from .operators import source_step, sweep_order, transport_sweep
+from .operators import restrict_velocities, source_step, sweep_order, transport_sweep
 
 FIELDS = ("rho", "vx", "vy", "vz", "phi")
 
@@ -218,16 +218,14 @@ class Subcycler:
         arr = getattr(self.sim.levels[p], name)
         w = self._weight(p, t)
         half = self.half_kick[p].get(name) if self.half_kick[p] is not None else None
+        if half is None and w >= 1.0:
+            return arr, 0
+        sl = self._sl(p)
+        old = self.old[p][name]
         if half is None:
-            if w >= 1.0:
-                return arr, 0
-            sl = self._sl(p)
-            old = self.old[p][name]
             return np.ascontiguousarray(old + w * (arr[sl] - old)), self.boxes[p][0]
         # end point: the transported velocity with a closing half kick estimated by the
         # opening one (the closing half kick comes after the children)
-        sl = self._sl(p)
-        old = self.old[p][name]
         new = arr[sl] + half
         return np.ascontiguousarray(old + w * (new - old) + kick * half), self.boxes[p][0]
 
@@ -423,10 +421,7 @@ class Subcycler:
         self.fill(k, self.t[k], names=("rho", *VELOCITIES))  # the pressures read them
         source_step(lev, (1.0 - sim.opening_kick) * dt, sim.eos, sim.heat[k], sim.viscosity)
         if k + 1 < len(sim.levels):
-            child = sim.levels[k + 1]
-            for ax, name in enumerate(VELOCITIES):
-                bk.restrict_velocity(getattr(child, name), child.rho, getattr(lev, name),
-                                     lev.rho, ax, child.ratio, child.start, child.ng)
+            restrict_velocities(sim.levels[k + 1], lev)
         sim.timing["source_seconds"] += time.perf_counter() - ta
 
     # --- reflux ---------------------------------------------------------------------------
@@ -525,11 +520,10 @@ class Subcycler:
                 mom[VELOCITIES[t2]][_index(axis, out_cell, faces2, box_lo)] += sign * (
                     cc["h2"] - pc["h2"])
         bk.restrict_density(child.rho, parent.rho, child.ratio, child.start, child.ng)
-        for ax, name in enumerate(VELOCITIES):
-            if momentum:
+        if momentum:
+            for ax, name in enumerate(VELOCITIES):
                 getattr(parent, name)[sl] = mom[name] / _face_density(rho, ax, sl)
-            bk.restrict_velocity(getattr(child, name), child.rho, getattr(parent, name),
-                                 parent.rho, ax, child.ratio, child.start, child.ng)
+        restrict_velocities(child, parent)
 
     # --- checkpoints ----------------------------------------------------------------------
     def state(self) -> dict:
