@@ -156,6 +156,15 @@ class Grid:
                             "cut short: the periodic step pattern excites grid-scale "
                             "sound waves, docs/grid.md)", kind=str,
                             choices=("even", "clip"))
+    interface_pressure: str = _f("fine_layer", "", "the global step's pressure force on a "
+                                 "parent's faces at a child's boundary: fine_layer (the mean "
+                                 "pressure of the child's cell layer next to the face, at its "
+                                 "distance: sound waves in gas at rest keep their amplitude) | "
+                                 "restricted (the parent's covered cell, the two-layer mean: "
+                                 "weakly amplifies them where a level boundary lies across "
+                                 "the flow; for checking).  The subcycled step always uses "
+                                 "restricted (docs/grid.md)", kind=str,
+                                 choices=("fine_layer", "restricted"))
     poisson_tolerance: str = _f("fixed", "", "fixed (grid.poisson_rtol) | truncation (a tenth "
                                 "of the level's truncation error, docs/poisson.md)", kind=str,
                                 choices=("fixed", "truncation"))
@@ -441,7 +450,8 @@ STORED_DEFAULTS: dict[tuple[str, str], Any] = {("grid", "poisson_guess"): "previ
                                                ("grid", "poisson_rtol"): 1e-8,
                                                ("grid", "poisson_smoother"): "ssor",
                                                ("grid", "poisson_operator"): "assembled",
-                                               ("grid", "steps_to_stop"): "clip"}
+                                               ("grid", "steps_to_stop"): "clip",
+                                               ("grid", "interface_pressure"): "restricted"}
 
 
 def stored_spec_from_dict(data: dict[str, Any], source: str = "<stored>") -> CaseSpec:

@@ -45,9 +45,10 @@ from cases.solver import NumericalFailure
 
 from . import boundary_kernels as bk
 from .distributed_kernels import coarse_face_momentum
+from .interface import kick_faces, layer_pressure, mirrored
 from .layout import LevelLayout, balanced_ranges, layout_of, mpi_comm  # noqa: F401
 from .levels import STAGGER, VELOCITIES, Level
-from .operators import source_step, sweep_order, transport_sweep
+from .operators import sweep_order, transport_sweep
 from .timestep import inverse_time_step, step_to_stop
 
 #: Wall seconds spent in exchanges between ranks (DMDA halos, box gathers, plane sums,
@@ -371,6 +372,48 @@ class Distributed:
             out[name] = full
         return out
 
+    def layer_planes(self, k: int, axis: int, eos, heat) -> dict[str, np.ndarray]:
+        """grid.interface.layer_pressure of level k (>= 1) on both sides along ``axis``,
+        whole planes on every rank ('lo', 'hi')."""
+        lev = self.levels[k]
+        lay, g, r = lev.layout, lev.ng, lev.ratio
+        t = [a for a in range(3) if a != axis]
+        shape = tuple(lay.n[a] // r for a in t)
+        out = {}
+        for name, side in (("lo", "lower"), ("hi", "upper")):
+            full = np.zeros(shape)
+            if lay.touches(axis, side):
+                index = g if side == "lower" else g + lay.shape[axis] - 1
+                avg = layer_pressure(lev, axis, index, [g, g],
+                                     [g + lay.shape[a] for a in t], eos, heat)
+                c = [lay.lo[a] // r for a in t]
+                full[c[0]:c[0] + avg.shape[0], c[1]:c[1] + avg.shape[1]] = avg
+            start = time.perf_counter()
+            self.comm.Allreduce(self.MPI.IN_PLACE, full, op=self.MPI.SUM)
+            COUNTERS["seconds"] += time.perf_counter() - start
+            out[name] = full
+        return out
+
+    def interface_kick(self, dt: float, eos, heats) -> None:
+        """grid.interface.interface_kick on distributed levels: each rank corrects the
+        parent faces it owns at its child's boundaries."""
+        levels = self.levels
+        for k in range(len(levels) - 1):
+            parent, child = levels[k], levels[k + 1]
+            for axis in range(3):
+                planes = self.layer_planes(k + 1, axis, eos, heats[k + 1])
+                for side in ("lo", "hi"):
+                    if mirrored(child, levels[0], self.boundaries, axis, side):
+                        continue
+                    where = self._reflux_slices(k, axis, side)
+                    if where is None:
+                        continue
+                    sl_unc, sl_face, sl_plane = where
+                    sl_cov = list(sl_face)
+                    sl_cov[axis] = sl_face[axis] if side == "lo" else sl_face[axis] - 1
+                    kick_faces(parent, axis, side, sl_face, sl_unc, tuple(sl_cov),
+                               planes[side][sl_plane], dt, eos, heats[k], child.ratio)
+
     def _reflux_slices(self, k: int, axis: int, side: str):
         """Where this rank refluxes level k (the parent of k + 1) on ``side`` ('lo' | 'hi')
         of its child along ``axis``: (parent cells, parent faces) as local slices and the
@@ -556,8 +599,7 @@ def step(sim, t_stop: float):
     if not dt > 0:
         raise ValueError(f"no time left to step: t = {sim.t}, t_stop = {t_stop}")
     t1 = time.perf_counter()
-    for lev, heat in zip(sim.levels, sim.heat):
-        source_step(lev, sim.opening_kick * dt, sim.eos, heat, sim.viscosity)
+    sim._source_steps(sim.opening_kick * dt)
     t2 = time.perf_counter()
     for m, axis in enumerate(sweep_order(sim.steps)):
         dist.fill_ghosts(VELOCITIES if m == 0 else ("rho", *VELOCITIES))

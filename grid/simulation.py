@@ -45,6 +45,8 @@ from cases.units import G
 from .diagnostics import coverage_weights, hierarchy_diagnostics
 from .ghosts import fill_ghosts
 from .heating import heating_params, jeans_statistics
+from .interface import MODES as INTERFACE_MODES
+from .interface import interface_kick
 from .levels import (
     VELOCITIES,
     Level,
@@ -129,7 +131,7 @@ class GridSimulation(Solver):
                  gravity_stats: Callable[[], dict] | None = None,
                  time_refinement: str = "global", sinks: GridSinks | None = None,
                  time_scheme: str = "zeus", reflux: str = "mass_momentum",
-                 steps_to_stop: str = "even"):
+                 steps_to_stop: str = "even", interface_pressure: str = "fine_layer"):
         self.levels = levels
         self.eos = EosParams(*(float(x) for x in eos))
         self.courant = courant
@@ -150,6 +152,11 @@ class GridSimulation(Solver):
             raise ValueError(f"steps_to_stop = {steps_to_stop!r}: even | clip")
         #: how the steps approach the next stop (grid.timestep.step_to_stop)
         self.steps_to_stop = steps_to_stop
+        if interface_pressure not in INTERFACE_MODES:
+            raise ValueError(f"interface_pressure = {interface_pressure!r}: "
+                             + " | ".join(INTERFACE_MODES))
+        #: the pressure force on a parent's faces at its child's boundary (grid.interface)
+        self.interface_pressure = interface_pressure
         if reflux not in ("mass_momentum", "mass"):
             raise ValueError(f"reflux = {reflux!r}: mass_momentum | mass")
         #: what the subcycled step refluxes (the global step refluxes the mass only)
@@ -271,8 +278,7 @@ class GridSimulation(Solver):
         if not dt > 0:
             raise ValueError(f"no time left to step: t = {self.t}, t_stop = {t_stop}")
         t1 = time.perf_counter()
-        for lev, heat in zip(self.levels, self.heat):
-            source_step(lev, self.opening_kick * dt, self.eos, heat, self.viscosity)
+        self._source_steps(self.opening_kick * dt)
         if self.sink_system is not None:
             self.sink_system.kick_drift(self.levels, dt, self.t + dt, self.steps + 1)
         t2 = time.perf_counter()
@@ -320,6 +326,18 @@ class GridSimulation(Solver):
             restrict(self.levels)
             fill_ghosts(self.levels, self.boundaries)
 
+    def _source_steps(self, dt: float) -> None:
+        """The source step of duration ``dt`` [s] on every level, then the fine-layer
+        pressure force on the parents' faces at the level boundaries (grid.interface)."""
+        for lev, heat in zip(self.levels, self.heat):
+            source_step(lev, dt, self.eos, heat, self.viscosity)
+        if self.interface_pressure != "fine_layer" or len(self.levels) == 1:
+            return
+        if self.dist is None:
+            interface_kick(self.levels, dt, self.eos, self.heat, self.boundaries)
+        else:
+            self.dist.interface_kick(dt, self.eos, self.heat)
+
     def _closing_kick(self, dt: float) -> None:
         """The second half source step of the second-order scheme (Strang splitting), with
         the potential just solved for the new density; the velocity ghosts are refilled
@@ -327,9 +345,7 @@ class GridSimulation(Solver):
         the ZEUS scheme."""
         if self.opening_kick == 1.0:
             return
-        half = (1.0 - self.opening_kick) * dt
-        for lev, heat in zip(self.levels, self.heat):
-            source_step(lev, half, self.eos, heat, self.viscosity)
+        self._source_steps((1.0 - self.opening_kick) * dt)
         if self.dist is None:
             fill_ghosts(self.levels, self.boundaries, names=VELOCITIES)
         else:
@@ -678,7 +694,8 @@ def build_solver(spec: CaseSpec, petsc_options: str | None = None, *,
         boundaries=(("outflow", "outflow"), ("outflow", "outflow"), (z_lower, "outflow")),
         gravity=solve, gravity_stats=stats, t_unit=spec.time.t_ff_quoted, case=spec.name,
         time_refinement=g.time_refinement, sinks=sinks, time_scheme=g.time_scheme,
-        reflux=g.reflux, steps_to_stop=g.steps_to_stop)
+        reflux=g.reflux, steps_to_stop=g.steps_to_stop,
+        interface_pressure=g.interface_pressure)
     sim.rho0 = rho0(spec)
     sim.poisson = poisson
     return sim

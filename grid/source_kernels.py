@@ -75,3 +75,11 @@ def accelerate(vx, vy, vz, rho, p, qx, qy, qz, phi, dt, dx, lo, hi):
                 rf = 0.5 * (r + rho[i, j, m])
                 vz[i, j, k] -= f * ((pq - p[i, j, m] + qz[i, j, k] - qz[i, j, m]) / rf
                                     + ph - phi[i, j, m])
+
+
+@njit(cache=True, error_model="numpy")
+def plane_pressures(rho, eos, heat, out):
+    """Effective pressure of every cell of a 2-D plane of densities (rho, out: (m1, m2))."""
+    for a in range(rho.shape[0]):
+        for b in range(rho.shape[1]):
+            out[a, b] = effective_pressure(rho[a, b], eos, heat)

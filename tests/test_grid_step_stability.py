@@ -103,7 +103,8 @@ def test_step_to_stop():
         step_to_stop(limit, 1.0, "round")
 
 
-def nested_quiet_gas(time_refinement: str, scheme: str, steps: int):
+def nested_quiet_gas(time_refinement: str, scheme: str, steps: int,
+                     interface_pressure: str = "fine_layer"):
     """Largest level density rms / NOISE after ``steps`` (base) steps of a 16^3 periodic
     base with a 16^3 child at ratio 2 over its middle, both with independent noise; and
     the run's start-up events."""
@@ -114,7 +115,8 @@ def nested_quiet_gas(time_refinement: str, scheme: str, steps: int):
                                              *[np.zeros(geo.shape)] * 3) for geo in geos])
     sim = GridSimulation(levels, isothermal(1.0), courant=COURANT, viscosity=0.1,
                          boundaries=[("periodic", "periodic")] * 3, g_const=0.0,
-                         time_refinement=time_refinement, time_scheme=scheme)
+                         time_refinement=time_refinement, time_scheme=scheme,
+                         interface_pressure=interface_pressure)
     events = sim.events()
     for _ in range(steps):
         sim.step(np.inf)

@@ -3,7 +3,8 @@ uniform isothermal gas at rest (docs/grid.md, "Sound waves in quiet gas across s
 levels").
 
     python tools/subcycle_stability.py [--case planar|square] [--cells N] [--courant C]
-        [--ghost-velocity end]
+        [--ghost-velocity end] [--interface-pressure restricted]
+        [--subcycled-interface fine_layer]
 
 ``planar`` (default): a periodic base of N x 4 x 4 cells (c_s = 1, no gravity, no
 viscosity) and a child at ratio 2 over x in [1/4, 3/4] and the whole cross-section; the
@@ -21,6 +22,12 @@ growth per base step of the most unstable mode.
 at the end of its step during all substeps (the velocity the parent's own transport
 used), instead of the time interpolation between the start and the end.  A check of the
 scheme, not a mode for production runs.
+
+``--interface-pressure restricted``: the global step's parent faces at the child's
+boundary read the restricted (two-layer) density, as before ``grid.interface_pressure``
+existed (grid.interface); the default is the fine-layer pressure.  The subcycled step
+reads the restricted density; ``--subcycled-interface fine_layer`` gives it the
+fine-layer force too (a check, not a mode of the solver).
 """
 
 from __future__ import annotations
@@ -71,7 +78,8 @@ def state_layout(cells: int, case: str = "planar") -> list[tuple[int, str, int, 
 
 
 def one_step(x: np.ndarray, cells: int, time_refinement: str, scheme: str,
-             courant: float, case: str = "planar") -> np.ndarray:
+             courant: float, case: str = "planar",
+             interface_pressure: str = "fine_layer") -> np.ndarray:
     """The state after one base step from rho = 1 + x (densities), v = x (faces)."""
     geos = geometries(cells, case)
     layout = state_layout(cells, case)
@@ -92,7 +100,9 @@ def one_step(x: np.ndarray, cells: int, time_refinement: str, scheme: str,
                                  for geo, (rho, vx, vy) in zip(geos, columns)])
     sim = GridSimulation(levels, isothermal(1.0), courant=courant, viscosity=0.0,
                          boundaries=[("periodic", "periodic")] * 3, g_const=0.0,
-                         time_refinement=time_refinement, time_scheme=scheme)
+                         time_refinement=time_refinement, time_scheme=scheme,
+                         interface_pressure=interface_pressure)
+    _LIVE["sim"] = sim
     sim.step(np.inf)
     out = []
     for k, f, i, j in layout:
@@ -103,15 +113,17 @@ def one_step(x: np.ndarray, cells: int, time_refinement: str, scheme: str,
 
 
 def amplification(cells: int, time_refinement: str, scheme: str, courant: float,
-                  case: str = "planar") -> np.ndarray:
+                  case: str = "planar", interface_pressure: str = "fine_layer") -> np.ndarray:
     """The matrix of one base step, shape (n, n) with n = len(state_layout(cells, case))."""
     n = len(state_layout(cells, case))
-    rest = one_step(np.zeros(n), cells, time_refinement, scheme, courant, case)
+    rest = one_step(np.zeros(n), cells, time_refinement, scheme, courant, case,
+                    interface_pressure)
     cols = []
     for j in range(n):
         e = np.zeros(n)
         e[j] = EPS
-        cols.append((one_step(e, cells, time_refinement, scheme, courant, case) - rest) / EPS)
+        cols.append((one_step(e, cells, time_refinement, scheme, courant, case,
+                              interface_pressure) - rest) / EPS)
     return np.array(cols).T
 
 
@@ -131,6 +143,28 @@ def end_velocity_ghosts() -> None:
     subcycle.Subcycler.fill = patched
 
 
+def subcycled_fine_layer() -> None:
+    """The subcycled step with the fine-layer force on the parent's faces at the child's
+    boundary after each of the parent's source steps (grid.interface), which the subcycled
+    step does not use."""
+    from grid.interface import level_interface_kick
+
+    source = subcycle.source_step
+
+    def patched(lev, dt, eos, heat, viscosity):
+        source(lev, dt, eos, heat, viscosity)
+        sim = _LIVE["sim"]
+        k = next(i for i, other in enumerate(sim.levels) if other is lev)
+        if k + 1 < len(sim.levels):
+            level_interface_kick(sim.levels, k, dt, eos, sim.heat, sim.boundaries)
+
+    subcycle.source_step = patched
+
+
+#: the simulation being stepped (for subcycled_fine_layer)
+_LIVE: dict = {}
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=("planar", "square"), default="planar")
@@ -138,13 +172,20 @@ def main(argv: list[str]) -> int:
                     help="base cells per side (default 32 planar, 8 square)")
     ap.add_argument("--courant", type=float, default=0.5)
     ap.add_argument("--ghost-velocity", choices=("interpolated", "end"), default="interpolated")
+    ap.add_argument("--interface-pressure", choices=("fine_layer", "restricted"),
+                    default="fine_layer")
+    ap.add_argument("--subcycled-interface", choices=("restricted", "fine_layer"),
+                    default="restricted")
     args = ap.parse_args(argv)
     if args.ghost_velocity == "end":
         end_velocity_ghosts()
+    if args.subcycled_interface == "fine_layer":
+        subcycled_fine_layer()
     cells = args.cells or (32 if args.case == "planar" else 8)
     for refinement in ("global", "subcycle"):
         for scheme in ("zeus", "second_order"):
-            m = amplification(cells, refinement, scheme, args.courant, args.case)
+            m = amplification(cells, refinement, scheme, args.courant, args.case,
+                              args.interface_pressure)
             print(f"{args.case} {refinement:8s} {scheme:12s} Courant {args.courant}: "
                   f"max |lambda| = {largest_eigenvalue(m):.6f}")
     return 0
