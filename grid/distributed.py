@@ -45,7 +45,7 @@ from cases.solver import NumericalFailure
 
 from . import boundary_kernels as bk
 from .distributed_kernels import coarse_face_momentum
-from .interface import kick_faces, layer_pressure, mirrored
+from .interface import kick_faces, layer_pressure, on_base_boundary
 from .layout import LevelLayout, balanced_ranges, layout_of, mpi_comm  # noqa: F401
 from .levels import STAGGER, VELOCITIES, Level
 from .operators import sweep_order, transport_sweep
@@ -403,7 +403,7 @@ class Distributed:
             for axis in range(3):
                 planes = self.layer_planes(k + 1, axis, eos, heats[k + 1])
                 for side in ("lo", "hi"):
-                    if mirrored(child, levels[0], self.boundaries, axis, side):
+                    if on_base_boundary(child, levels[0], axis, side):
                         continue
                     where = self._reflux_slices(k, axis, side)
                     if where is None:

@@ -86,27 +86,26 @@ def interface_slices(parent: Level, child: Level, axis: int, side: str):
     return tuple(out)
 
 
-def mirrored(child: Level, base: Level, boundaries, axis: int, side: str) -> bool:
-    """True when the child's ``side`` lies on the base's reflecting side (no parent face
-    there)."""
-    return boundaries[axis][0 if side == "lo" else 1] == "reflect" and _touches(
-        child, base, axis, "lower" if side == "lo" else "upper")
+def on_base_boundary(child: Level, base: Level, axis: int, side: str) -> bool:
+    """True when the child's ``side`` lies on the base's boundary (the mirror plane, or a
+    periodic axis the child spans): no parent face lies across it."""
+    return _touches(child, base, axis, "lower" if side == "lo" else "upper")
 
 
-def interface_kick(levels: list[Level], dt: float, eos: np.ndarray, heats, boundaries) -> None:
+def interface_kick(levels: list[Level], dt: float, eos: np.ndarray, heats) -> None:
     """The fine-layer pressure force on every parent's faces at its child's boundaries,
     after the source step of duration ``dt`` [s] of all levels (serial levels)."""
     for k in range(len(levels) - 1):
-        level_interface_kick(levels, k, dt, eos, heats, boundaries)
+        level_interface_kick(levels, k, dt, eos, heats)
 
 
-def level_interface_kick(levels: list[Level], k: int, dt: float, eos: np.ndarray, heats,
-                         boundaries) -> None:
+def level_interface_kick(levels: list[Level], k: int, dt: float, eos: np.ndarray,
+                         heats) -> None:
     """:func:`interface_kick` for parent k alone (its child at the same time)."""
     parent, child = levels[k], levels[k + 1]
     for axis in range(3):
         for side in ("lo", "hi"):
-            if mirrored(child, levels[0], boundaries, axis, side):
+            if on_base_boundary(child, levels[0], axis, side):
                 continue
             sl_face, sl_unc, sl_cov = interface_slices(parent, child, axis, side)
             g = child.ng

@@ -334,7 +334,7 @@ class GridSimulation(Solver):
         if self.interface_pressure != "fine_layer" or len(self.levels) == 1:
             return
         if self.dist is None:
-            interface_kick(self.levels, dt, self.eos, self.heat, self.boundaries)
+            interface_kick(self.levels, dt, self.eos, self.heat)
         else:
             self.dist.interface_kick(dt, self.eos, self.heat)
 

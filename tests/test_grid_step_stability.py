@@ -14,10 +14,10 @@ update's modified energy, where a mode that starts as density alone reaches at m
 
 Subcycled levels (grid.time_refinement = subcycle) are not stable in the same test:
 16^3 base and a 16^3 child at ratio 2 over the middle, no outputs.  The nested global
-step is not exactly neutral: its amplification matrix with level boundaries across the
-flow has max |lambda| = 1.0005 at 16 cells (tools/subcycle_stability.py --case square
---cells 16), 1.16x over 300 steps, so the bound above still holds there (measured 1.17x
-in 300 steps; 1.54x in 1000, 2.5x in 2000).  The subcycled ZEUS step amplifies the noise
+step keeps the bound above (measured 1.09x in 300 steps, 1.16x in 1000, 1.20x in 2000;
+its linear step is neutral, tests/test_grid_interface.py; with the restricted pressure
+force at the level boundary, grid.interface_pressure = restricted, it grew 1.0005 per
+step: 1.17x in 300 steps, 2.5x in 2000).  The subcycled ZEUS step amplifies the noise
 3e9x in 300 base steps (to saturation) and the subcycled second-order step 65x in 600.
 The test asserts growth beyond the bound, and the start-up note.
 

@@ -156,7 +156,7 @@ def subcycled_fine_layer() -> None:
         sim = _LIVE["sim"]
         k = next(i for i, other in enumerate(sim.levels) if other is lev)
         if k + 1 < len(sim.levels):
-            level_interface_kick(sim.levels, k, dt, eos, sim.heat, sim.boundaries)
+            level_interface_kick(sim.levels, k, dt, eos, sim.heat)
 
     subcycle.source_step = patched
 
