@@ -144,7 +144,10 @@ def test_mirror_matches_full_domain(scheme):
 
 def pulse_errors(**kwargs):
     """Mean density error per level of the subcycled pulse at Courant 0.5 and 0.125
-    against a global-step run at Courant 0.05 (the reference), all with ``kwargs``."""
+    against a global-step run at Courant 0.05 (the reference), all with ``kwargs``.  The
+    reference takes the subcycled step's pressure force at the level boundaries
+    (grid.interface_pressure = restricted), so that the two differ in time only."""
+    kwargs.setdefault("interface_pressure", "restricted")
     spec = small_spec()
     t_end = 1.0e12
 
