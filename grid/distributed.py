@@ -352,40 +352,43 @@ class Distributed:
         lev = self.levels[k]
         lay, g, r = lev.layout, lev.ng, lev.ratio
         flux = lev.scratch["flux"]
-        t = [a for a in range(3) if a != axis]
-        shape = tuple(lay.n[a] // r for a in t)
-        out = {}
-        for name, side in (("child_lo", "lower"), ("child_hi", "upper")):
-            full = np.zeros(shape)
-            if lay.touches(axis, side):
-                index = g if side == "lower" else g + lay.shape[axis]
-                sl = [slice(g, g + m) for m in lay.shape]
-                sl[axis] = index
-                plane = flux[tuple(sl)].copy()
-                m1, m2 = plane.shape
-                avg = plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
-                c = [lay.lo[a] // r for a in t]
-                full[c[0]:c[0] + avg.shape[0], c[1]:c[1] + avg.shape[1]] = avg
-            start = time.perf_counter()
-            self.comm.Allreduce(self.MPI.IN_PLACE, full, op=self.MPI.SUM)
-            COUNTERS["seconds"] += time.perf_counter() - start
-            out[name] = full
-        return out
+
+        def piece(side):
+            sl = [slice(g, g + m) for m in lay.shape]
+            sl[axis] = g if side == "lower" else g + lay.shape[axis]
+            plane = flux[tuple(sl)].copy()
+            m1, m2 = plane.shape
+            return plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
+
+        return self._whole_planes(k, axis, ("child_lo", "child_hi"), piece)
 
     def layer_planes(self, k: int, axis: int, eos, heat) -> dict[str, np.ndarray]:
         """grid.interface.layer_pressure of level k (>= 1) on both sides along ``axis``,
         whole planes on every rank ('lo', 'hi')."""
         lev = self.levels[k]
-        lay, g, r = lev.layout, lev.ng, lev.ratio
+        lay, g = lev.layout, lev.ng
+        t = [a for a in range(3) if a != axis]
+
+        def piece(side):
+            index = g if side == "lower" else g + lay.shape[axis] - 1
+            return layer_pressure(lev, axis, index, [g, g], [g + lay.shape[a] for a in t],
+                                  eos, heat)
+
+        return self._whole_planes(k, axis, ("lo", "hi"), piece)
+
+    def _whole_planes(self, k: int, axis: int, names, piece) -> dict[str, np.ndarray]:
+        """Level k's planes (one value per parent face) on its lower and upper boundary
+        along ``axis``, summed over the ranks: ``piece(side)`` gives this rank's part on a
+        side it touches ('lower' | 'upper'); stored under ``names`` (lower, upper)."""
+        lev = self.levels[k]
+        lay, r = lev.layout, lev.ratio
         t = [a for a in range(3) if a != axis]
         shape = tuple(lay.n[a] // r for a in t)
         out = {}
-        for name, side in (("lo", "lower"), ("hi", "upper")):
+        for name, side in zip(names, ("lower", "upper")):
             full = np.zeros(shape)
             if lay.touches(axis, side):
-                index = g if side == "lower" else g + lay.shape[axis] - 1
-                avg = layer_pressure(lev, axis, index, [g, g],
-                                     [g + lay.shape[a] for a in t], eos, heat)
+                avg = piece(side)
                 c = [lay.lo[a] // r for a in t]
                 full[c[0]:c[0] + avg.shape[0], c[1]:c[1] + avg.shape[1]] = avg
             start = time.perf_counter()
