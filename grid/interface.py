@@ -15,7 +15,8 @@ layer's distance from the uncovered cell's centre, (1 + 1/ratio) dx / 2:
 
 the adjoint of the refluxed divergence, which keeps the linear step neutral (max |lambda|
 = 1 to round-off).  The viscous pressure and the gravity term keep the parent's own
-difference.
+difference.  With Truelove heating each level's effective pressure has its own dx
+(grid.heating); the layer's pressure is the child's, the one its cells evolve with.
 
 The global step (serial and distributed) applies it; the subcycled step (grid.subcycle)
 keeps the restricted difference: its substeps couple the levels at different times, so
