@@ -43,7 +43,7 @@ from cases.spec import CaseSpec
 from cases.units import G
 
 from .diagnostics import coverage_weights, hierarchy_diagnostics
-from .ghosts import fill_ghosts
+from .ghosts import _touches, fill_ghosts
 from .heating import heating_params, jeans_statistics
 from .interface import MODES as INTERFACE_MODES
 from .interface import interface_kick
@@ -97,6 +97,14 @@ CLIPPED_STEPS_NOTE = (
     "pattern drives grid-scale sound waves in quiet gas (a uniform medium with 1e-10 "
     "noise reaches O(0.1) in 300 steps at Courant 0.5); 'even' keeps them at their "
     "amplitude")
+
+#: reported once by a run with a level that spans a periodic axis of the base (docs/grid.md,
+#: "The pressure force across a level boundary")
+PERIODIC_SPAN_NOTE = (
+    "a refined level spans a periodic axis of the base: it is coupled across that axis "
+    "through the parent's own faces (restricted densities on both sides), which amplifies "
+    "sound waves in quiet gas (1e-10 noise grows 49x in 4000 steps at Courant 0.5 when "
+    "the flow varies along that axis); a level inside the base is not affected")
 
 
 class GridSimulation(Solver):
@@ -207,6 +215,10 @@ class GridSimulation(Solver):
             self._report(SUBCYCLED_QUIET_GAS_NOTE)
         if steps_to_stop == "clip":
             self._report(CLIPPED_STEPS_NOTE)
+        if any(b == ("periodic", "periodic") and _touches(lev, levels[0], ax, "lower")
+               and _touches(lev, levels[0], ax, "upper")
+               for lev in levels[1:] for ax, b in enumerate(self.boundaries)):
+            self._report(PERIODIC_SPAN_NOTE)
         self.poisson = None  # the NestedPoisson behind ``gravity`` (warm start in checkpoints)
         #: wall seconds spent in each part of the steps so far (whole-run profile)
         self.timing = {"time_step_seconds": 0.0, "source_seconds": 0.0,

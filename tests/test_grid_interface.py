@@ -14,7 +14,13 @@ docs/grid.md "The pressure force across a level boundary").
    middle, 1e-10 noise, 2000 steps.  The fine-layer step keeps the rms within the stable
    kick-drift excursion 1 / sqrt(1 - (C sqrt(12) / 2)^2) = 2 (tests/test_grid_step_stability.py;
    measured 1.20x); the restricted one leaves it (measured 2.52x).
-3. Consistency.  A pressure linear in x is differenced exactly by both forms (the layer's
+3. A child that spans a periodic axis of the base (here z) is coupled across that axis
+   through the parent's own face, which reads the restricted densities on both sides,
+   so the 3-D noise grows as with the restricted force (measured 49x in 4000 steps, 1.95x
+   in 2000; a child inside the base: 1.34x in 4000).  The test reproduces the growth
+   (beyond the stable bound 2) and checks the start-up note that warns of it; a child
+   inside the base gets no note.
+4. Consistency.  A pressure linear in x is differenced exactly by both forms (the layer's
    mean sits at the layer's centre, (1 + 1/ratio) dx / 2 from the uncovered cell's
    centre), so one source step of a linear isothermal density ramp gives every parent face
    at the level boundary the same kick as its neighbours, to round-off (bound 1e-12
@@ -28,13 +34,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_grid_step_stability import STABLE_FACTOR, nested_quiet_gas
+from test_grid_step_stability import NOISE, STABLE_FACTOR, nested_quiet_gas
 
 from cases.eos import isothermal
 from cases.geometry import LevelGeometry
 from cases.ic_grid import LevelFields
 from grid.levels import levels_from_fields
-from grid.simulation import GridSimulation
+from grid.simulation import PERIODIC_SPAN_NOTE, GridSimulation
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -98,3 +104,23 @@ def test_linear_pressure_gets_the_same_kick_at_the_level_boundary():
         err = np.abs(faces / expected[:, None, None] - 1.0).max()
         print(f"{mode}: largest relative deviation of the kick {err:.2e}")
         assert err < 1e-12, mode
+
+
+def test_child_spanning_a_periodic_axis_amplifies_quiet_gas():
+    """The wrong answer of a child across the periodic z axis, and its note (item 3)."""
+    n = 16
+    geos = [LevelGeometry(0, 1.0 / n, (0.0, 0.0, 0.0), (n, n, n), 1),
+            LevelGeometry(1, 0.5 / n, (0.25, 0.25, 0.0), (n, n, 2 * n), 2)]
+    rng = np.random.default_rng(1)
+    levels = levels_from_fields([LevelFields(geo, 1.0 + NOISE * rng.standard_normal(geo.shape),
+                                             *[np.zeros(geo.shape)] * 3) for geo in geos])
+    sim = GridSimulation(levels, isothermal(1.0), courant=0.5, viscosity=0.1,
+                         boundaries=[("periodic", "periodic")] * 3, g_const=0.0)
+    assert sim.events() == [PERIODIC_SPAN_NOTE]
+    for _ in range(4000):
+        sim.step(np.inf)
+    growth = max(float(np.std(lev.active("rho"))) for lev in levels) / NOISE
+    print(f"child across the periodic z axis: rms x {growth:.3g} in 4000 steps")
+    assert growth > STABLE_FACTOR
+    _, events = nested_quiet_gas("global", "zeus", 0)
+    assert PERIODIC_SPAN_NOTE not in events
