@@ -10,7 +10,9 @@ A global step of size dt on every level (the finest level's dx sets dt):
 
 1. ghosts of all levels (base from the physical boundaries, children from the parent);
 2. source step on every level (pressure, viscosity, gravity from phi), over dt
-   (``grid.time_scheme = "zeus"``) or dt / 2 (``"second_order"``);
+   (``grid.time_scheme = "zeus"``) or dt / 2 (``"second_order"``); a parent's faces on
+   its child's boundary then take the pressure force of the child's adjacent cell layer
+   (``grid.interface_pressure = "fine_layer"``, :mod:`grid.interface`);
 3. three transport sweeps, x-y-z on even steps and z-y-x on odd steps, with the ghosts of
    all levels refreshed before each sweep and the parents' mass refluxed at the child
    boundaries after it;
