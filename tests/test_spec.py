@@ -142,6 +142,12 @@ def test_a_stored_spec_without_a_newer_key_keeps_what_it_ran():
     del old_operator["grid"]["poisson_operator"]  # before the key: assembled matrices
     assert stored_spec_from_dict(old_operator).grid.poisson_operator == "assembled"
     assert spec.grid.poisson_operator == "stencil"
+    for key, stored, today in (("steps_to_stop", "clip", "even"),
+                               ("interface_pressure", "restricted", "fine_layer")):
+        before = spec.to_dict()
+        del before["grid"][key]  # before the key: clipped steps; the restricted density
+        assert getattr(stored_spec_from_dict(before).grid, key) == stored
+        assert getattr(spec.grid, key) == today
     named = load_case("bb93", ["grid.poisson_guess=extrapolated"]).to_dict()
     assert stored_spec_from_dict(named).grid.poisson_guess == "extrapolated"
 
