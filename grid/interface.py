@@ -74,8 +74,7 @@ def kick_faces(parent: Level, axis: int, side: str, sl_face, sl_unc, sl_cov,
 def interface_slices(parent: Level, child: Level, axis: int, side: str):
     """(face, uncovered cells, covered cells) slices of the parent on the child's ``side``
     along ``axis`` (serial levels, ghosted indices)."""
-    lo = [int(s) for s in child.start]
-    hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+    lo, hi = child.covered()
     face = lo[axis] if side == "lo" else hi[axis]
     unc = face - 1 if side == "lo" else face
     cov = face if side == "lo" else face - 1

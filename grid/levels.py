@@ -111,6 +111,12 @@ class Level:
         nx, ny, nz = self.n
         return getattr(self, name)[g:g + nx, g:g + ny, g:g + nz]
 
+    def covered(self) -> tuple[list[int], list[int]]:
+        """Half-open range (lo, hi) of the parent cells under this finer level, in the
+        parent's ghosted indices (a level on one rank)."""
+        lo = [int(s) for s in self.start]
+        return lo, [s + m // self.ratio for s, m in zip(lo, self.n)]
+
     def bounds(self, grow: int = 0, extra_upper: tuple[int, int, int] = (0, 0, 0)):
         """Half-open index range ``(lo, hi)`` of the active cells grown by ``grow`` cells."""
         g = self.ng

@@ -96,8 +96,7 @@ def boundary_fluxes(levels: list[Level], k: int, axis: int) -> dict[str, np.ndar
             out[name] = plane.reshape(m1 // r, r, m2 // r, r).mean(axis=(1, 3))
     if k + 1 < len(levels):
         child = levels[k + 1]
-        lo = [int(s) for s in child.start]
-        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        lo, hi = child.covered()
         out["parent_lo"] = _plane(flux, axis, lo[axis], lo, hi)
         out["parent_hi"] = _plane(flux, axis, hi[axis], lo, hi)
     return out
@@ -114,8 +113,7 @@ def reflux(levels: list[Level], fluxes: list[dict[str, np.ndarray]], axis: int, 
     """
     for k in range(len(levels) - 1):
         parent, child = levels[k], levels[k + 1]
-        lo = [int(s) for s in child.start]
-        hi = [s + m // child.ratio for s, m in zip(lo, child.n)]
+        lo, hi = child.covered()
         f = dt / parent.dx
         for side in ("lo", "hi"):
             if boundaries[axis][0 if side == "lo" else 1] == "reflect" and _touches(
