@@ -3,17 +3,11 @@
 
 Bounds: exact (integer counts and text)."""
 
-import importlib.util
-from pathlib import Path
-
-TOOL = Path(__file__).resolve().parent.parent / "tools" / "bench_phantom.py"
+from tool_modules import load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("bench_phantom", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("bench_phantom")
 
 
 LOG = """\

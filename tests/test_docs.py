@@ -36,10 +36,8 @@ def test_every_case_key_is_documented():
 
 
 def test_case_key_tables_are_current():
-    import importlib.util
+    from tool_modules import load_tool
 
-    spec = importlib.util.spec_from_file_location("cases_doc", ROOT / "tools" / "cases_doc.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_tool("cases_doc")
     text = (ROOT / "docs" / "cases.md").read_text()
     assert mod.key_tables() in text, "run: python tools/cases_doc.py"

@@ -29,12 +29,10 @@ docs/grid.md "The pressure force across a level boundary").
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 from test_grid_step_stability import NOISE, STABLE_FACTOR, nested_quiet_gas
+from tool_modules import load_tool
 
 from cases.eos import isothermal
 from cases.geometry import LevelGeometry
@@ -42,19 +40,9 @@ from cases.ic_grid import LevelFields
 from grid.levels import levels_from_fields
 from grid.simulation import PERIODIC_SPAN_NOTE, GridSimulation
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _tool():
-    path = ROOT / "tools" / "subcycle_stability.py"
-    spec = importlib.util.spec_from_file_location("subcycle_stability", path)
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool
-
 
 def test_fine_layer_force_keeps_the_nested_global_step_neutral():
-    tool = _tool()
+    tool = load_tool("subcycle_stability")
     for scheme in ("zeus", "second_order"):
         lam = tool.largest_eigenvalue(tool.amplification(8, "global", scheme, 0.5, "square"))
         print(f"global {scheme}, fine layer: max |lambda| = {lam:.7f}")
@@ -63,7 +51,7 @@ def test_fine_layer_force_keeps_the_nested_global_step_neutral():
 
 def test_restricted_density_amplifies_sound_at_level_boundaries():
     """The wrong answer of the old coupling, reproduced (module docstring, item 1)."""
-    tool = _tool()
+    tool = load_tool("subcycle_stability")
     m = tool.amplification(8, "global", "zeus", 0.5, "square", "restricted")
     lam = tool.largest_eigenvalue(m)
     print(f"global ZEUS, restricted: max |lambda| = {lam:.6f}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from test_grid_nested import _pulse, _swirl, hierarchy, small_spec
+from tool_modules import load_tool
 
 from cases.eos import eos_params
 from grid.simulation import GridSimulation
@@ -234,15 +235,9 @@ def test_amplification_matrix_of_the_base_step(monkeypatch):
     ZEUS step has a growing mode (measured 1.028; bound > 1.01); with the parent's
     end-of-step velocity as the child's transport ghosts it is neutral again (measured
     1 to 6 digits)."""
-    import importlib.util
-    from pathlib import Path
-
     import grid.subcycle as subcycle
 
-    path = Path(__file__).resolve().parent.parent / "tools" / "subcycle_stability.py"
-    spec = importlib.util.spec_from_file_location("subcycle_stability", path)
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = load_tool("subcycle_stability")
     for scheme in ("zeus", "second_order"):
         lam = tool.largest_eigenvalue(tool.amplification(16, "global", scheme, 0.5))
         assert lam < 1.0 + 1e-6, (scheme, lam)
